@@ -6,6 +6,7 @@
 
 pub mod ceiling;
 pub mod common;
+pub mod grid_vs_mcl;
 pub mod kidnap;
 pub mod map_kidnap;
 pub mod noise_sweep;
@@ -13,6 +14,7 @@ pub mod real_global;
 pub mod real_kidnap;
 pub mod real_tracking;
 pub mod sample_size;
+pub mod timing;
 
 use anyhow::{Result, bail};
 use clap::ValueEnum;
@@ -33,6 +35,11 @@ pub enum ExperimentName {
     SonarKidnap,
     /// Figs. 19, 20 in simulation: vision-only localisation under a ceiling mosaic with an odometry jump.
     Ceiling,
+    /// Fig. 7: grid Markov localisation against cell size, beside MCL against the number of samples.
+    GridVsMcl,
+    /// Figs. 21, 22: time per update against the number of samples, tree-building share, prediction vs
+    /// correction, on-line vs precomputed ray casting, laser vs sonar, on 1 and 2 threads (measurements).
+    Timing,
     /// §6.2 on real data: tracking on CSAIL and Intel from the first reference pose (ATE, relations).
     RealTracking,
     /// §6.2 on real data: global localisation on CSAIL and Wean Hall 1–4 (successes, time to converge).
@@ -53,6 +60,8 @@ impl ExperimentName {
             ExperimentName::LaserKidnap => "laser-kidnap",
             ExperimentName::SonarKidnap => "sonar-kidnap",
             ExperimentName::Ceiling => "ceiling",
+            ExperimentName::GridVsMcl => "grid-vs-mcl",
+            ExperimentName::Timing => "timing",
             ExperimentName::RealTracking => "real-tracking",
             ExperimentName::RealGlobal => "real-global",
             ExperimentName::RealKidnap => "real-kidnap",
@@ -70,6 +79,8 @@ pub fn run(name: ExperimentName, args: &ExperimentArgs) -> Result<()> {
         ExperimentName::LaserKidnap => map_kidnap::run(args, crate::scenario::range::RangeSensor::Laser),
         ExperimentName::SonarKidnap => map_kidnap::run(args, crate::scenario::range::RangeSensor::Sonar),
         ExperimentName::Ceiling => ceiling::run(args),
+        ExperimentName::GridVsMcl => grid_vs_mcl::run(args),
+        ExperimentName::Timing => timing::run(args),
         ExperimentName::RealTracking => real_tracking::run(args),
         ExperimentName::RealGlobal => real_global::run(args),
         ExperimentName::RealKidnap => real_kidnap::run(args),
