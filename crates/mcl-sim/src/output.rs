@@ -4,7 +4,9 @@
 //! Final files (`NAME.csv`, figures, `summary.md`, `manifest.json`) are written to a temporary file in the same folder
 //! and renamed into place, so a reader sees either the old file or the whole new one. Completed runs are appended to
 //! `runs/journal-*.jsonl`, one JSON object per line, flushed as they finish; a line cut short by a kill does not
-//! parse and is dropped (and cut off) when the journal is reopened. Every journal file in the folder is read back,
+//! parse and is dropped (and cut off) when the journal is reopened; a complete line that does not parse is skipped
+//! without hiding the lines after it. Non-finite values are written as strings (`"NaN"`, `"inf"`, `"-inf"`), since
+//! JSON has no such numbers. Every journal file in the folder is read back,
 //! so runs split across processes or machines merge by copying their journals into one folder.
 
 use serde::{Deserialize, Serialize};
@@ -38,8 +40,90 @@ pub struct RunRecord {
     pub point: String,
     /// The run index within the point.
     pub run: u64,
-    /// The run's measurements (for example the error in cm at each recorded step).
+    /// The run's measurements (for example the error in cm at each recorded step). Non-finite values are written
+    /// as the strings `"NaN"`, `"inf"` and `"-inf"` (JSON has no such numbers; serde_json would write `null`, which
+    /// does not read back as a number), and read back exactly; `null` reads as NaN.
+    #[serde(with = "float_values")]
     pub values: Vec<f64>,
+}
+
+/// Serde adapter for the journal's values: finite floats as JSON numbers (shortest round-trip form), the three
+/// non-finite values as strings.
+mod float_values {
+    use serde::de::{self, SeqAccess, Visitor};
+    use serde::ser::SerializeSeq;
+    use serde::{Deserializer, Serializer};
+    use std::fmt;
+
+    pub fn serialize<S: Serializer>(values: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        let mut seq = s.serialize_seq(Some(values.len()))?;
+        for &v in values {
+            if v.is_finite() {
+                seq.serialize_element(&v)?;
+            } else if v.is_nan() {
+                seq.serialize_element("NaN")?;
+            } else if v > 0.0 {
+                seq.serialize_element("inf")?;
+            } else {
+                seq.serialize_element("-inf")?;
+            }
+        }
+        seq.end()
+    }
+
+    /// One value: a number, one of the three strings, or `null` (what older journals hold for NaN).
+    struct Value(f64);
+
+    impl<'de> serde::Deserialize<'de> for Value {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            struct V;
+            impl Visitor<'_> for V {
+                type Value = Value;
+                fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                    f.write_str("a number, \"NaN\", \"inf\", \"-inf\" or null")
+                }
+                fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
+                    Ok(Value(v))
+                }
+                fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
+                    Ok(Value(v as f64))
+                }
+                fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
+                    Ok(Value(v as f64))
+                }
+                fn visit_unit<E>(self) -> Result<Value, E> {
+                    Ok(Value(f64::NAN))
+                }
+                fn visit_str<E: de::Error>(self, v: &str) -> Result<Value, E> {
+                    match v {
+                        "NaN" => Ok(Value(f64::NAN)),
+                        "inf" => Ok(Value(f64::INFINITY)),
+                        "-inf" => Ok(Value(f64::NEG_INFINITY)),
+                        other => Err(E::invalid_value(de::Unexpected::Str(other), &self)),
+                    }
+                }
+            }
+            d.deserialize_any(V)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        struct Seq;
+        impl<'de> Visitor<'de> for Seq {
+            type Value = Vec<f64>;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a sequence of values")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<f64>, A::Error> {
+                let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 16));
+                while let Some(Value(v)) = seq.next_element()? {
+                    out.push(v);
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_seq(Seq)
+    }
 }
 
 /// Completed runs keyed by point then run index.
@@ -91,11 +175,13 @@ impl Journal {
     }
 }
 
-/// Reads the complete, parseable lines of one journal into `table`; returns the byte length of the valid prefix
-/// (everything up to the first line that is incomplete or does not parse).
+/// Reads the complete, parseable lines of one journal into `table`; returns the byte length of the complete lines
+/// (everything up to the end of the last newline: a line cut short by a kill is the only incomplete one, since each
+/// journal has one writer that appends whole lines). A complete line that does not parse is skipped, never allowed
+/// to hide the lines after it.
 fn read_journal(path: &Path, table: &mut RunTable) -> io::Result<u64> {
     let mut reader = BufReader::new(File::open(path)?);
-    let mut valid = 0u64;
+    let mut complete = 0u64;
     let mut line = Vec::new();
     loop {
         line.clear();
@@ -103,15 +189,12 @@ fn read_journal(path: &Path, table: &mut RunTable) -> io::Result<u64> {
         if n == 0 || line.last() != Some(&b'\n') {
             break;
         }
-        match serde_json::from_slice::<RunRecord>(&line[..n - 1]) {
-            Ok(r) => {
-                table.entry(r.point).or_default().insert(r.run, r.values);
-                valid += n as u64;
-            }
-            Err(_) => break,
+        complete += n as u64;
+        if let Ok(r) = serde_json::from_slice::<RunRecord>(&line[..n - 1]) {
+            table.entry(r.point).or_default().insert(r.run, r.values);
         }
     }
-    Ok(valid)
+    Ok(complete)
 }
 
 #[cfg(test)]
@@ -146,6 +229,55 @@ mod tests {
         let (_, table) = Journal::open(&dir, "a").unwrap();
         assert_eq!(table["p"][&2], vec![5.0]);
         assert_eq!(table["p"].len(), 3);
+    }
+
+    #[test]
+    fn non_finite_values_survive_the_journal() {
+        let dir = temp_dir("nonfinite");
+        let values = vec![1.5, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0, 1e-310, f64::MAX];
+        {
+            let (mut j, _) = Journal::open(&dir, "a").unwrap();
+            j.append(&RunRecord { point: "p".into(), run: 0, values: values.clone() }).unwrap();
+            j.append(&RunRecord { point: "p".into(), run: 1, values: vec![2.0] }).unwrap();
+        }
+        let text = fs::read_to_string(dir.join("runs/journal-a.jsonl")).unwrap();
+        assert!(text.contains(r#"[1.5,"NaN","inf","-inf",-0.0,"#), "{text}");
+        let (_, table) = Journal::open(&dir, "a").unwrap();
+        let back = &table["p"][&0];
+        assert_eq!(back.len(), values.len());
+        for (a, b) in back.iter().zip(&values) {
+            assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{a} != {b}");
+        }
+        assert_eq!(table["p"][&1], vec![2.0]);
+    }
+
+    #[test]
+    fn a_bad_line_in_the_middle_hides_nothing_after_it() {
+        let dir = temp_dir("middle");
+        fs::create_dir_all(dir.join("runs")).unwrap();
+        // A NaN as older journals wrote it (null), a line that is not JSON, then a good line, then a torn one.
+        let text = concat!(
+            "{\"point\":\"p\",\"run\":0,\"values\":[1.0]}\n",
+            "{\"point\":\"p\",\"run\":1,\"values\":[null,2.0]}\n",
+            "garbage\n",
+            "{\"point\":\"p\",\"run\":2,\"values\":[3.0]}\n",
+            "{\"point\":\"p\",\"run\":3,\"val"
+        );
+        fs::write(dir.join("runs/journal-a.jsonl"), text).unwrap();
+        let (mut j, table) = Journal::open(&dir, "a").unwrap();
+        assert_eq!(table["p"].keys().copied().collect::<Vec<_>>(), vec![0, 1, 2]);
+        assert!(table["p"][&1][0].is_nan() && table["p"][&1][1] == 2.0);
+        j.append(&RunRecord { point: "p".into(), run: 3, values: vec![4.0] }).unwrap();
+        drop(j);
+        let after = fs::read_to_string(dir.join("runs/journal-a.jsonl")).unwrap();
+        assert!(
+            after.ends_with(
+                "garbage\n{\"point\":\"p\",\"run\":2,\"values\":[3.0]}\n{\"point\":\"p\",\"run\":3,\"values\":[4.0]}\n"
+            ),
+            "{after}"
+        );
+        let (_, table) = Journal::open(&dir, "a").unwrap();
+        assert_eq!(table["p"].len(), 4);
     }
 
     #[test]

@@ -233,7 +233,9 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
             render_error = Some(e);
         }
     };
-    let out = localizer.run(&log, dual.as_ref(), &options, &mut observer)?;
+    let out = localizer
+        .run(&log, dual.as_ref(), &options, &mut observer)
+        .with_context(|| format!("replaying {}", args.log.display()))?;
     if let Some(e) = render_error {
         return Err(e);
     }

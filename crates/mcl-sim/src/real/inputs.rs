@@ -102,7 +102,25 @@ pub fn read_log(path: &Path, format: Option<LogFormat>) -> Result<(Log, LogForma
             if skipped.is_empty() { "none".to_string() } else { skipped.join(", ") }
         );
     }
+    if let Some(w) = time_order_warning(path, &log) {
+        eprintln!("{w}");
+    }
     Ok((log, format))
+}
+
+/// A warning about timestamps that go backwards (the readers keep the file's order, as some published logs need:
+/// the corrected Intel log has a few swapped messages), naming the file and the first line where it happens.
+pub fn time_order_warning(path: &Path, log: &Log) -> Option<String> {
+    let first = log.summary.time_reversals.first()?;
+    Some(format!(
+        "warning: {}:{}: timestamp {} is earlier than the previous message's {} ({} message(s) go back in time); \
+         the messages are used in file order",
+        path.display(),
+        first.line,
+        first.current,
+        first.previous,
+        log.summary.n_time_reversals
+    ))
 }
 
 /// A map read from a file.

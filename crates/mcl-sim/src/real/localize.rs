@@ -295,6 +295,20 @@ impl Localizer {
                     EstimateKind::Cluster => est.cluster_mean,
                     EstimateKind::Mean => est.mean,
                 };
+                // Finite odometry poses can still describe a motion the models cannot represent (a jump of 1e308 m
+                // overflows the motion noise): refuse to report a NaN pose as an answer.
+                if !pose.is_finite() {
+                    let m = from.between(&seen);
+                    return Err(anyhow!(
+                        "filter update at scan {} (t = {}): the estimate is not finite; the odometry motion since the \
+                         last update is ({:e} m, {:e} m, {} rad) (corrupt odometry poses in the log?)",
+                        step.scan_idx,
+                        step.scan.timestamp,
+                        m.x,
+                        m.y,
+                        m.theta
+                    ));
+                }
                 let c = est.covariance;
                 let stats = FilterStats {
                     n_particles: report.n_particles,
