@@ -11,9 +11,14 @@ fn out_dir(name: &str) -> PathBuf {
 }
 
 fn run_quick(name: &str, dir: &Path) {
+    run_quick_with(name, dir, &[]);
+}
+
+fn run_quick_with(name: &str, dir: &Path, extra: &[&str]) {
     let out = Command::new(env!("CARGO_BIN_EXE_mcl"))
         .args(["experiment", name, "--quick", "--out"])
         .arg(dir)
+        .args(extra)
         .output()
         .expect("run mcl");
     assert!(out.status.success(), "mcl experiment {name} --quick failed:\n{}", String::from_utf8_lossy(&out.stderr));
@@ -79,27 +84,161 @@ fn noise_sweep_quick_writes_its_files_and_shows_the_low_noise_failure_of_mcl() {
     assert_eq!(before, std::fs::read_to_string(dir.join("noise-sweep.csv")).unwrap());
 }
 
+/// Mean of `mean_error_cm` over steps `from..=to` of one algorithm in a per-step CSV (every step must be there).
+fn step_window(rows: &[Vec<String>], alg: &str, from: usize, to: usize) -> f64 {
+    let (a, s, e) = (column(rows, "algorithm"), column(rows, "step"), column(rows, "mean_error_cm"));
+    let v: Vec<f64> = rows
+        .iter()
+        .skip(1)
+        .filter(|r| r[a] == alg)
+        .filter(|r| (from..=to).contains(&r[s].parse::<usize>().unwrap()))
+        .map(|r| r[e].parse().unwrap())
+        .collect();
+    assert_eq!(v.len(), to - from + 1, "{alg} has every step {from}..={to}");
+    assert!(v.iter().all(|x: &f64| x.is_finite() && *x >= 0.0), "{alg}: errors are finite");
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+const KIDNAP_ALGORITHMS: [&str; 5] = ["mcl", "mcl-random", "mixture", "augmented", "sensor-resetting"];
+
 #[test]
 fn kidnap_quick_writes_per_step_errors_and_plain_mcl_does_not_recover() {
     let dir = out_dir("kidnap");
     run_quick("kidnap", &dir);
     let rows = check_files("kidnap", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "ci95_cm"]);
-    let (a, s, e) = (column(&rows, "algorithm"), column(&rows, "step"), column(&rows, "mean_error_cm"));
-    let window = |alg: &str, from: usize, to: usize| -> f64 {
-        let v: Vec<f64> = rows
-            .iter()
-            .skip(1)
-            .filter(|r| r[a] == alg)
-            .filter(|r| (from..=to).contains(&r[s].parse::<usize>().unwrap()))
-            .map(|r| r[e].parse().unwrap())
-            .collect();
-        assert_eq!(v.len(), to - from + 1, "{alg} has every step");
-        v.iter().sum::<f64>() / v.len() as f64
-    };
-    for alg in ["mcl", "mcl-random", "mixture", "augmented", "sensor-resetting"] {
-        window(alg, 1, 200);
+    for alg in KIDNAP_ALGORITHMS {
+        step_window(&rows, alg, 1, 200);
     }
     // Plain MCL is still lost at the end; Mixture-MCL is back near its pre-kidnap error.
-    assert!(window("mcl", 181, 200) > 2.0 * window("mcl", 81, 100));
-    assert!(window("mixture", 181, 200) < window("mcl", 181, 200));
+    assert!(step_window(&rows, "mcl", 181, 200) > 2.0 * step_window(&rows, "mcl", 81, 100));
+    assert!(step_window(&rows, "mixture", 181, 200) < step_window(&rows, "mcl", 181, 200));
+}
+
+#[test]
+fn sample_size_quick_shows_mcl_needing_many_samples_at_low_noise() {
+    let dir = out_dir("sample-size");
+    run_quick("sample-size", &dir);
+    let rows = check_files("sample-size", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "noise"]);
+    let (a, m, s, e, p) = (
+        column(&rows, "algorithm"),
+        column(&rows, "particles"),
+        column(&rows, "step"),
+        column(&rows, "mean_error_cm"),
+        column(&rows, "noise"),
+    );
+    let last = rows.iter().skip(1).map(|r| r[s].parse::<usize>().unwrap()).max().unwrap();
+    let final_error = |alg: &str, particles: &str| -> f64 {
+        rows.iter()
+            .find(|r| r[a] == alg && r[m] == particles && r[p] == "0.01" && r[s] == last.to_string())
+            .map(|r| r[e].parse().unwrap())
+            .unwrap_or_else(|| panic!("no row {alg} m={particles} at 1% step {last}"))
+    };
+    // At 1% noise plain MCL with 50 samples is lost where 2000 samples localise, and Mixture-MCL with 50 samples
+    // does better than plain MCL with 50.
+    assert!(final_error("mcl", "50") > 3.0 * final_error("mcl", "2000"));
+    assert!(final_error("mixture", "50") < final_error("mcl", "50"));
+}
+
+#[test]
+fn laser_kidnap_quick_tracks_from_a_known_start_and_the_kidnap_costs_accuracy() {
+    let dir = out_dir("laser-kidnap");
+    run_quick_with("laser-kidnap", &dir, &["--start", "known"]);
+    let rows =
+        check_files("laser-kidnap", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "parameter"]);
+    for alg in KIDNAP_ALGORITHMS {
+        step_window(&rows, alg, 1, 80);
+    }
+    // Quick mode kidnaps after step 40: MCL tracks with the 60-beam laser before (well under half a metre) and is
+    // far off after.
+    let before = step_window(&rows, "mcl", 21, 40);
+    assert!(before < 50.0, "MCL tracks before the kidnap: {before} cm");
+    assert!(step_window(&rows, "mcl", 41, 80) > 3.0 * before);
+}
+
+#[test]
+fn sonar_kidnap_quick_writes_every_algorithm_and_step() {
+    let dir = out_dir("sonar-kidnap");
+    run_quick_with("sonar-kidnap", &dir, &["--start", "known"]);
+    let rows =
+        check_files("sonar-kidnap", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "parameter"]);
+    for alg in KIDNAP_ALGORITHMS {
+        step_window(&rows, alg, 1, 80);
+    }
+    // 12 sonars are enough to track from the true start for the first steps.
+    assert!(step_window(&rows, "mcl", 1, 10) < 100.0);
+}
+
+#[test]
+fn ceiling_quick_tracks_until_the_odometry_jump() {
+    let dir = out_dir("ceiling");
+    run_quick("ceiling", &dir);
+    let rows = check_files("ceiling", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "time_s"]);
+    for alg in KIDNAP_ALGORITHMS {
+        step_window(&rows, alg, 1, 120);
+    }
+    // The ceiling scenario starts at the true pose: the first steps are tracked to within a metre.
+    assert!(step_window(&rows, "mcl", 1, 10) < 100.0);
+}
+
+#[test]
+fn grid_vs_mcl_quick_finer_grids_are_more_accurate() {
+    let dir = out_dir("grid-vs-mcl");
+    run_quick("grid-vs-mcl", &dir);
+    let rows = check_files(
+        "grid-vs-mcl",
+        &dir,
+        &["method", "resolution_cm", "particles", "runs", "mean_error_cm", "ci95_cm", "update_ms", "sensor"],
+    );
+    assert!(dir.join("fig7b.png").exists());
+    let (method, res, m, e) = (
+        column(&rows, "method"),
+        column(&rows, "resolution_cm"),
+        column(&rows, "particles"),
+        column(&rows, "mean_error_cm"),
+    );
+    let error = |f: &dyn Fn(&Vec<String>) -> bool| -> f64 {
+        rows.iter().skip(1).find(|r| f(r)).map(|r| r[e].parse().unwrap()).expect("row present")
+    };
+    let grid32 = error(&|r| r[method] == "grid" && r[res] == "32");
+    let grid64 = error(&|r| r[method] == "grid" && r[res] == "64");
+    let mcl1000 = error(&|r| r[method] == "mcl" && r[m] == "1000");
+    assert!(grid32 < grid64, "32 cm grid {grid32} cm vs 64 cm grid {grid64} cm");
+    assert!(mcl1000 < grid32, "MCL with 1000 samples {mcl1000} cm vs 32 cm grid {grid32} cm");
+}
+
+#[test]
+fn timing_quick_measures_every_configuration() {
+    let dir = out_dir("timing");
+    run_quick("timing", &dir);
+    let rows = check_files(
+        "timing",
+        &dir,
+        &["algorithm", "sensor", "raycast", "particles", "threads", "update_us_median", "tree_build_share"],
+    );
+    assert!(dir.join("fig21b.png").exists() && dir.join("fig22.png").exists());
+    let (a, s, r, m, t, u, share) = (
+        column(&rows, "algorithm"),
+        column(&rows, "sensor"),
+        column(&rows, "raycast"),
+        column(&rows, "particles"),
+        column(&rows, "threads"),
+        column(&rows, "update_us_median"),
+        column(&rows, "tree_build_share"),
+    );
+    // Times are measurements (never compared in a test); the experiment must measure every combination.
+    for alg in ["mcl", "mixture"] {
+        for (sensor, raycast) in [("bearing", "none"), ("laser", "table"), ("laser", "online"), ("sonar", "table")] {
+            for threads in ["1", "2"] {
+                let row = rows
+                    .iter()
+                    .find(|x| x[a] == alg && x[s] == sensor && x[r] == raycast && x[m] == "1000" && x[t] == threads)
+                    .unwrap_or_else(|| panic!("no timing row {alg} {sensor} {raycast} m=1000 {threads} threads"));
+                let us: f64 = row[u].parse().unwrap();
+                let tree: f64 = row[share].parse().unwrap();
+                assert!(us > 0.0 && us.is_finite());
+                assert!((0.0..1.0).contains(&tree));
+                assert_eq!(alg == "mcl", tree == 0.0, "only Mixture-MCL builds a tree");
+            }
+        }
+    }
 }

@@ -39,6 +39,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let dt = cfg.seconds_per_step;
     let setup = KidnapSetup {
         name: "ceiling",
+        heading: "vision-only localisation under a ceiling, with an odometry jump",
         title: format!("Ceiling camera, odometry jump at {:.0} s (museum, simulated)", jump_after as f64 * dt),
         description: format!(
             "A robot on a {:.0} m route under the museum ceiling mosaic, one image every {dt} s, seeing only the mean \

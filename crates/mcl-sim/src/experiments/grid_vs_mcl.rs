@@ -8,7 +8,9 @@
 //! of a run is its mean position error over the steps after the first ten. Times per update are measured inside the
 //! runs, which execute in parallel (one core each, unless the filter's own parallelism takes the other).
 
-use super::common::{Csv, ExperimentArgs, finish_manifest, fmt, init_threads, prepare_out_dir, print_summary};
+use super::common::{
+    Check, Csv, ExperimentArgs, checks_markdown, finish_manifest, fmt, init_threads, prepare_out_dir, print_summary,
+};
 use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
 use crate::runner::{self, Stopwatch, point_hash};
@@ -115,13 +117,24 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         scenarios.iter().map(|c| range::build(c, &args.cache_dir(NAME))).collect::<Result<_>>()?;
 
     // Points: (sensor, method); grid points and MCL points have their own run counts.
+    // `order` lists them as the tables show them: per sensor, grids from coarse to fine, then MCL by m.
     let mut points: BTreeMap<String, (usize, Method)> = BTreeMap::new();
+    let mut order: Vec<String> = Vec::new();
     for (si, &s) in sensors.iter().enumerate() {
-        for &r in &resolutions_cm {
-            points.insert(format!("{}/grid/{r}", sensor_name(s)), (si, Method::Grid { resolution_cm: r }));
+        let mut sorted_res = resolutions_cm.clone();
+        sorted_res.sort_by(|a, b| b.total_cmp(a));
+        for &r in &sorted_res {
+            let key = format!("{}/grid/{r}", sensor_name(s));
+            points.insert(key.clone(), (si, Method::Grid { resolution_cm: r }));
+            order.push(key);
         }
-        for &m in &particles {
-            points.insert(format!("{}/mcl/{m}", sensor_name(s)), (si, Method::Mcl { particles: m }));
+        let mut sorted_m = particles.clone();
+        sorted_m.sort_unstable();
+        sorted_m.dedup();
+        for &m in &sorted_m {
+            let key = format!("{}/mcl/{m}", sensor_name(s));
+            points.insert(key.clone(), (si, Method::Mcl { particles: m }));
+            order.push(key);
         }
     }
     let seed = args.seed;
@@ -179,7 +192,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let mut csv =
         Csv::new(&["method", "resolution_cm", "particles", "runs", "mean_error_cm", "ci95_cm", "update_ms", "sensor"]);
     let mut results: BTreeMap<String, (f64, f64, f64, usize)> = BTreeMap::new();
-    for (key, (si, method)) in &points {
+    for key in &order {
+        let (si, method) = &points[key];
         let runs = match method {
             Method::Grid { .. } => grid_runs,
             Method::Mcl { .. } => mcl_runs,
@@ -269,7 +283,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     );
     let _ = writeln!(s, "| sensor | method | cells / samples | runs | mean error [cm] | time per update [ms] |");
     let _ = writeln!(s, "|---|---|---|---|---|---|");
-    for (key, (si, method)) in &points {
+    for key in &order {
+        let (si, method) = &points[key];
         let (e, ci, ms, n) = results[key];
         let what = match method {
             Method::Grid { resolution_cm } => format!("grid | {resolution_cm} cm"),
@@ -277,9 +292,66 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         };
         let _ = writeln!(s, "| {} | {what} | {n} | {e:.1} ± {ci:.1} | {ms:.2} |", sensor_name(sensors[*si]));
     }
+    let checks = article_checks(&sensors, &resolutions_cm, &particles, &results);
+    if !checks.is_empty() {
+        let _ = writeln!(s, "\n## The article's findings, checked on these runs\n");
+        s.push_str(&checks_markdown(&checks));
+    }
     atomic_write(&dir.join("summary.md"), s.as_bytes()).context("writing summary.md")?;
     let mut keys: Vec<String> = mcl_keys;
     keys.extend(grid_keys);
     finish_manifest(&dir, NAME, &config, seed, mcl_runs, keys, &clock)?;
     print_summary(&dir, NAME, &clock)
+}
+
+/// Fig. 7's findings, per sensor: finer grids are more accurate and slower, and MCL with 1,000 samples (or the m
+/// nearest to it) is at least as accurate as the finest grid while updating faster.
+fn article_checks(
+    sensors: &[RangeSensor],
+    resolutions_cm: &[f64],
+    particles: &[usize],
+    results: &BTreeMap<String, (f64, f64, f64, usize)>,
+) -> Vec<Check> {
+    let mut checks = Vec::new();
+    let (Some(fine), Some(coarse)) =
+        (resolutions_cm.iter().copied().min_by(f64::total_cmp), resolutions_cm.iter().copied().max_by(f64::total_cmp))
+    else {
+        return checks;
+    };
+    let Some(&m) = particles.iter().min_by_key(|&&m| m.abs_diff(1000)) else {
+        return checks;
+    };
+    for &s in sensors {
+        let name = sensor_name(s);
+        let (Some(f), Some(c), Some(mcl)) = (
+            results.get(&format!("{name}/grid/{fine}")),
+            results.get(&format!("{name}/grid/{coarse}")),
+            results.get(&format!("{name}/mcl/{m}")),
+        ) else {
+            continue;
+        };
+        if fine < coarse {
+            checks.push(Check {
+                what: format!("{name}: the {fine} cm grid is more accurate than the {coarse} cm grid"),
+                holds: f.0 < c.0,
+                detail: format!("{:.1} vs {:.1} cm", f.0, c.0),
+            });
+            checks.push(Check {
+                what: format!("{name}: the {fine} cm grid takes longer per update than the {coarse} cm grid"),
+                holds: f.2 > c.2,
+                detail: format!("{:.2} vs {:.2} ms", f.2, c.2),
+            });
+        }
+        checks.push(Check {
+            what: format!("{name}: MCL with {m} samples is at least as accurate as the {fine} cm grid"),
+            holds: mcl.0 <= f.0,
+            detail: format!("{:.1} vs {:.1} cm", mcl.0, f.0),
+        });
+        checks.push(Check {
+            what: format!("{name}: MCL with {m} samples updates faster than the {fine} cm grid"),
+            holds: mcl.2 < f.2,
+            detail: format!("{:.2} vs {:.2} ms", mcl.2, f.2),
+        });
+    }
+    checks
 }

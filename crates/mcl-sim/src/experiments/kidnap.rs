@@ -90,6 +90,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let scenario = LandmarkConfig { noise, steps: STEPS, kidnap_after: Some(KIDNAP_AFTER), ..Default::default() };
     let setup = KidnapSetup {
         name: NAME,
+        heading: "the kidnapped robot problem",
         title: format!("Kidnapped robot after step {KIDNAP_AFTER} (landmark scenario, {:.0}% noise)", noise * 100.0),
         description: format!(
             "Landmark scenario of SPEC §4 at {:.0}% noise; after step {KIDNAP_AFTER} the robot is teleported to a \
@@ -118,6 +119,8 @@ pub struct KidnapSetup {
     pub name: &'static str,
     /// Title of the figure.
     pub title: String,
+    /// What the experiment is about, after its name in the summary's heading.
+    pub heading: &'static str,
     /// First paragraph of the summary.
     pub description: String,
     /// Steps per run.
@@ -217,13 +220,18 @@ where
         for (key, v) in &variants {
             let curve = per_step(&table, key, tuning_runs)?;
             let after = window_mean(&curve, kidnap_after + 1, steps);
-            let _ = write!(tuning_report, "{} → {:.1} cm; ", v.parameter.unwrap_or(f64::NAN), after);
+            let _ = write!(tuning_report, "{} → {:.1} cm; ", short(v.parameter.unwrap_or(f64::NAN)), after);
             if best.is_none_or(|(_, b)| after < b) {
                 best = Some((v.parameter.unwrap_or(f64::NAN), after));
             }
         }
         let (value, err) = best.ok_or_else(|| anyhow!("no tuning candidates"))?;
-        let _ = writeln!(tuning_report, "chosen **{value}** ({err:.1} cm over steps {}–{steps}).", kidnap_after + 1);
+        let _ = writeln!(
+            tuning_report,
+            "chosen **{}** ({err:.1} cm over steps {}–{steps}).",
+            short(value),
+            kidnap_after + 1
+        );
         tuned.insert(alg.name(), value);
     }
     if args.shard.is_some() {
@@ -348,7 +356,7 @@ fn summary_markdown(
 ) -> String {
     let (steps, kidnap_after) = (setup.steps, setup.kidnap_after);
     let mut s = String::new();
-    let _ = writeln!(s, "# {}: the kidnapped robot problem\n", setup.name);
+    let _ = writeln!(s, "# {}: {}\n", setup.name, setup.heading);
     let _ = writeln!(s, "{} m = {m}, {runs} runs of {steps} steps per algorithm.\n", setup.description);
     if !tuning.is_empty() {
         let _ =
@@ -402,4 +410,10 @@ fn summary_markdown(
         s.push_str(&checks_markdown(&checks));
     }
     s
+}
+
+/// A parameter value for the summary: at most four decimals, without trailing zeros (the exact value is in the CSV).
+fn short(v: f64) -> String {
+    let s = format!("{v:.4}");
+    if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s }
 }

@@ -53,6 +53,7 @@ pub fn run(args: &ExperimentArgs, sensor: RangeSensor) -> Result<()> {
     };
     let setup = KidnapSetup {
         name,
+        heading: "the kidnapped robot problem",
         title: format!(
             "Kidnapped {} robot after step {kidnap_after} (map {}, {:.0}% noise)",
             match sensor {
