@@ -76,7 +76,7 @@ pub use filter::{
 pub use model::{DualSampler, MotionModel, Proposal, SensorModel};
 pub use particles::{ParticleSet, Poses, PosesMut, effective_sample_size, log_sum_exp};
 pub use proposal::{GaussianProposal, ProposalError, UniformBox};
-pub use resample::{ResampleMethod, resample, resample_in_place};
+pub use resample::{ResampleMethod, ResampleScratch, resample, resample_in_place, resample_in_place_with};
 pub use rng::{CHUNK, Rng, chunk_streams, fill_chunk_streams, seeded, seeded_for};
 
 /// The README's example, compiled and run as a doctest.

@@ -4,6 +4,7 @@
 //! length, so per-particle loops vectorise and chunks can be handed to threads.
 
 use mcl_geometry::Pose2;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Read-only view of a batch of poses: parallel slices `x`, `y`, `theta` of equal length.
@@ -270,7 +271,7 @@ impl ParticleSet {
         let n = self.len();
         if n > 0 {
             let lw = -(n as f64).ln();
-            self.log_w.iter_mut().for_each(|w| *w = lw);
+            self.log_w.par_chunks_mut(crate::rng::CHUNK).for_each(|c| c.fill(lw));
         }
     }
 

@@ -17,6 +17,7 @@ use rayon::prelude::*;
 pub struct Workspace {
     streams: Vec<Rng>,
     partials: Vec<Partial>,
+    pub(crate) resample: crate::resample::ResampleScratch,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -37,7 +38,9 @@ impl Workspace {
 
     /// Heap bytes held.
     pub fn memory_bytes(&self) -> usize {
-        self.streams.capacity() * std::mem::size_of::<Rng>() + self.partials.capacity() * std::mem::size_of::<Partial>()
+        self.streams.capacity() * std::mem::size_of::<Rng>()
+            + self.partials.capacity() * std::mem::size_of::<Partial>()
+            + self.resample.memory_bytes()
     }
 
     /// Refills the streams: one per chunk of `n` items, drawn from `master` (which ends advanced past them).

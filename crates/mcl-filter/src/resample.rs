@@ -26,8 +26,10 @@
 //! the effective sample size falls below a fraction of the set size; Liu and Chen 1995, Doucet et al. 2000).
 
 use crate::particles::{ParticleSet, log_sum_exp};
+use crate::rng::CHUNK;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, Exp1};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -73,10 +75,31 @@ impl ResampleMethod {
 
     /// Draws `n` ancestors from the normalised `weights` and writes their copy counts into `counts` (resized to
     /// `weights.len()`; `Σ counts = n`). With an empty `weights`, `counts` is empty and nothing is drawn.
+    ///
+    /// Allocates a few bytes of per-chunk scratch; [`ResampleMethod::counts_with`] reuses a caller's.
     pub fn counts<R: Rng + Clone>(&self, weights: &[f64], n: usize, rng: &mut R, counts: &mut Vec<u32>) {
+        self.counts_with(weights, n, rng, counts, &mut ResampleScratch::default());
+    }
+
+    /// [`ResampleMethod::counts`] with reusable scratch (no allocation once the scratch has grown).
+    /// [`ResampleMethod::Systematic`] runs in parallel over chunks of [`CHUNK`] weights (see
+    /// [`systematic_counts`]); its counts depend on the weights and the generator only, never on the thread count.
+    pub fn counts_with<R: Rng + Clone>(
+        &self,
+        weights: &[f64],
+        n: usize,
+        rng: &mut R,
+        counts: &mut Vec<u32>,
+        scratch: &mut ResampleScratch,
+    ) {
         counts.clear();
         counts.resize(weights.len(), 0);
         if weights.is_empty() || n == 0 {
+            return;
+        }
+        if *self == ResampleMethod::Systematic {
+            let u: f64 = rng.random();
+            systematic_counts(weights, n, u, counts, scratch);
             return;
         }
         let w = CleanWeights::new(weights, n as f64);
@@ -186,6 +209,79 @@ impl<'a> CleanWeights<'a> {
 #[inline]
 fn clean(w: f64) -> f64 {
     if w.is_finite() && w > 0.0 { w } else { 0.0 }
+}
+
+/// Reusable per-chunk scratch of the parallel resampling passes: one entry per chunk of [`CHUNK`] particles
+/// (under 0.05 bytes per particle).
+#[derive(Clone, Debug, Default)]
+pub struct ResampleScratch {
+    sums: Vec<f64>,
+    left: Vec<Leftover>,
+}
+
+impl ResampleScratch {
+    /// Heap bytes held.
+    pub fn memory_bytes(&self) -> usize {
+        self.sums.capacity() * std::mem::size_of::<f64>() + self.left.capacity() * std::mem::size_of::<Leftover>()
+    }
+}
+
+/// What one chunk could not settle by itself when copy counts are applied: extra copies without a hole in the
+/// chunk, or holes without an extra copy.
+#[derive(Clone, Copy, Debug, Default)]
+struct Leftover {
+    extras: u32,
+    holes: u32,
+}
+
+/// Systematic copy counts in closed form, in parallel over chunks of [`CHUNK`] weights. With `Cᵢ` the running sum
+/// of the clean weights before particle `i`, scaled so that the total is `n`, and `K(c) = #{k ≥ 0 : k + u < c}`
+/// (capped at `n`), particle `i` gets `K(Cᵢ₊₁) − K(Cᵢ)` copies: exactly the positions `(k + u)` of low-variance
+/// sampling that fall into its interval. The running sums are formed per chunk from the chunk's offset (the sum of
+/// the chunks before it), so the last running sum of a chunk is bit for bit the offset of the next one and no
+/// position is lost or counted twice; the result depends on the chunking only, never on the thread count. Copies
+/// lost to rounding at the top go to the last particle of positive weight, so `Σ cᵢ = n`.
+fn systematic_counts(weights: &[f64], n: usize, u: f64, counts: &mut [u32], scratch: &mut ResampleScratch) {
+    let len = weights.len();
+    weights.par_chunks(CHUNK).map(|c| c.iter().map(|&v| clean(v)).sum::<f64>()).collect_into_vec(&mut scratch.sums);
+    let mut total = 0.0;
+    for s in scratch.sums.iter_mut() {
+        let v = *s;
+        *s = total;
+        total += v;
+    }
+    // No positive weight: every particle counts one.
+    let uniform = !(total > 0.0 && total.is_finite());
+    let scale = if uniform { n as f64 / len as f64 } else { n as f64 / total };
+    let nf = n as f64;
+    let k_of = move |c: f64| -> u32 {
+        let t = c * scale - u;
+        if t <= 0.0 {
+            0
+        } else if t >= nf {
+            n as u32
+        } else {
+            let f = t as u32;
+            f + u32::from((f as f64) < t)
+        }
+    };
+    let sums = &scratch.sums;
+    counts.par_chunks_mut(CHUNK).zip(weights.par_chunks(CHUNK)).enumerate().for_each(|(k, (c, w))| {
+        let start = if uniform { (k * CHUNK) as f64 } else { sums[k] };
+        let mut prev = k_of(start);
+        let mut s = 0.0;
+        for (ci, &wi) in c.iter_mut().zip(w) {
+            s += if uniform { 1.0 } else { clean(wi) };
+            let now = k_of(start + s);
+            *ci = now - prev;
+            prev = now;
+        }
+    });
+    let drawn = k_of(if uniform { len as f64 } else { total }) as usize;
+    if drawn < n {
+        let last = if uniform { len - 1 } else { weights.iter().rposition(|&v| clean(v) > 0.0).unwrap_or(len - 1) };
+        counts[last] += (n - drawn) as u32;
+    }
 }
 
 /// Merges a non-decreasing stream of `n` positions in `[0, Σ weights)` with the cumulative weights, adding one copy
@@ -314,45 +410,78 @@ pub enum ResampleError {
 }
 
 /// Applies copy counts in place: afterwards the set holds `cᵢ` copies of every particle `i` (`Σ cᵢ` particles in
-/// all) with equal weights. A particle with `cᵢ ≥ 1` keeps its slot; extra copies fill, in increasing slot order,
-/// the slots of particles with `cᵢ = 0` and then new slots at the end; if the set shrinks, the particles beyond the
-/// new length move into the remaining empty slots. `counts` is used as scratch and left unspecified. No pose array
-/// is allocated (the set only grows its own arrays when `Σ cᵢ` exceeds its length).
+/// all) with equal weights. A particle with `cᵢ ≥ 1` keeps its slot if it lies below the new length; extra copies
+/// fill the slots of particles with `cᵢ = 0` and then new slots at the end; if the set shrinks, the particles beyond
+/// the new length move into the remaining empty slots. `counts` is used as scratch and left unspecified. No pose
+/// array is allocated (the set only grows its own arrays when `Σ cᵢ` exceeds its length); the per-chunk scratch is
+/// allocated here, [`resample_in_place_with`] reuses a caller's.
 pub fn resample_in_place(set: &mut ParticleSet, counts: &mut [u32]) -> Result<(), ResampleError> {
+    resample_in_place_with(set, counts, &mut ResampleScratch::default())
+}
+
+/// [`resample_in_place`] with reusable scratch. It works in two passes. First, in parallel, each chunk of
+/// [`CHUNK`] slots fills its own holes with its own extra copies (in slot order), which settles most copies since
+/// a chunk's expected count is its length. Then, sequentially, the extra copies left over go to the holes left
+/// over (chunks in order, slots in order), then to new slots; and when the set shrinks, live particles beyond the
+/// new length move into the holes below it. The arrangement depends on the counts only, never on the thread count.
+pub fn resample_in_place_with(
+    set: &mut ParticleSet,
+    counts: &mut [u32],
+    scratch: &mut ResampleScratch,
+) -> Result<(), ResampleError> {
     let n_old = set.len();
     if counts.len() != n_old {
         return Err(ResampleError::LengthMismatch { counts: counts.len(), particles: n_old });
     }
-    let n_new: usize = counts.iter().map(|&c| c as usize).sum();
+    let n_new: usize = counts.par_iter().map(|&c| c as usize).sum();
     if n_new > n_old {
         set.resize(n_new);
     }
-    // Holes are slots whose particle was drawn zero times, then (when growing) the new slots. A source has count ≥ 1
-    // so it is never a hole; a filled hole is marked with count 1 so it is never used as a source of extra copies.
-    let mut hole = 0usize;
-    for i in 0..n_old {
-        let c = counts[i];
-        for _ in 1..c.max(1) {
-            while hole < n_old && counts[hole] != 0 {
-                hole += 1;
+    {
+        let (x, y, th, _) = set.arrays_mut();
+        x[..n_old]
+            .par_chunks_mut(CHUNK)
+            .zip(y[..n_old].par_chunks_mut(CHUNK))
+            .zip(th[..n_old].par_chunks_mut(CHUNK))
+            .zip(counts.par_chunks_mut(CHUNK))
+            .map(|(((x, y), th), c)| fill_local(x, y, th, c))
+            .collect_into_vec(&mut scratch.left);
+    }
+    let left = &mut scratch.left;
+    // A filled hole is marked with count 1, so it is never a hole again nor a source of extra copies.
+    let below = n_new.min(n_old);
+    let (mut hc, mut hp) = (0usize, 0usize);
+    let mut grow = n_old;
+    for k in 0..left.len() {
+        if left[k].extras == 0 {
+            continue;
+        }
+        for i in k * CHUNK..((k + 1) * CHUNK).min(n_old) {
+            while counts[i] > 1 {
+                let to = match next_hole(counts, left, &mut hc, &mut hp, below) {
+                    Some(h) => {
+                        counts[h] = 1;
+                        h
+                    }
+                    None if grow < n_new => {
+                        grow += 1;
+                        grow - 1
+                    }
+                    None => break, // unreachable: Σ cᵢ = n_new leaves a slot for every copy
+                };
+                set.copy_pose(i, to);
+                counts[i] -= 1;
             }
-            set.copy_pose(i, hole);
-            if hole < n_old {
-                counts[hole] = 1;
-            }
-            hole += 1;
         }
     }
     if n_new < n_old {
         // Live particles beyond the new length move into the holes left below it.
-        let mut lo = 0usize;
+        let (mut hc, mut hp) = (0usize, 0usize);
         for hi in n_new..n_old {
             if counts[hi] == 0 {
                 continue;
             }
-            while counts[lo] != 0 {
-                lo += 1;
-            }
+            let Some(lo) = next_hole(counts, left, &mut hc, &mut hp, n_new) else { break };
             set.copy_pose(hi, lo);
             counts[lo] = 1;
         }
@@ -360,6 +489,53 @@ pub fn resample_in_place(set: &mut ParticleSet, counts: &mut [u32]) -> Result<()
     }
     set.set_uniform_weights();
     Ok(())
+}
+
+/// Within one chunk, fills the holes (count 0) with the extra copies (count > 1), both in slot order; returns what
+/// is left over.
+fn fill_local(x: &mut [f64], y: &mut [f64], th: &mut [f64], c: &mut [u32]) -> Leftover {
+    let len = c.len();
+    let mut h = 0usize;
+    'sources: for i in 0..len {
+        while c[i] > 1 {
+            while h < len && c[h] != 0 {
+                h += 1;
+            }
+            if h == len {
+                break 'sources;
+            }
+            (x[h], y[h], th[h]) = (x[i], y[i], th[i]);
+            c[h] = 1;
+            c[i] -= 1;
+        }
+    }
+    let mut left = Leftover::default();
+    for &v in c.iter() {
+        left.extras += v.saturating_sub(1);
+        left.holes += u32::from(v == 0);
+    }
+    left
+}
+
+/// The next slot below `limit` with count 0, searching chunk by chunk from `(chunk, pos)` and skipping chunks with
+/// no hole left.
+fn next_hole(counts: &[u32], left: &mut [Leftover], chunk: &mut usize, pos: &mut usize, limit: usize) -> Option<usize> {
+    while *chunk < left.len() && *chunk * CHUNK < limit {
+        if left[*chunk].holes > 0 {
+            let end = ((*chunk + 1) * CHUNK).min(limit);
+            *pos = (*pos).max(*chunk * CHUNK);
+            while *pos < end {
+                let p = *pos;
+                *pos += 1;
+                if counts[p] == 0 {
+                    left[*chunk].holes -= 1;
+                    return Some(p);
+                }
+            }
+        }
+        *chunk += 1;
+    }
+    None
 }
 
 /// Resamples a set in place to `n` particles by `method`: its log weights are normalised and turned into linear
@@ -421,6 +597,74 @@ mod tests {
             assert_eq!(m.to_string().parse::<ResampleMethod>(), Ok(m));
         }
         assert!("linear".parse::<ResampleMethod>().is_err());
+    }
+
+    /// Weights over several chunks: smooth, with runs of zeros and a few heavy particles.
+    fn many_weights(len: usize) -> Vec<f64> {
+        (0..len)
+            .map(|i| match i % 97 {
+                0..=9 => 0.0,
+                50 => 40.0,
+                k => (-0.5 * ((k as f64 - 50.0) / 20.0).powi(2)).exp(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn chunked_systematic_counts_are_floor_or_ceil_and_sum_to_n() {
+        for (len, n) in [(3 * CHUNK + 17, 3 * CHUNK + 17), (5 * CHUNK, 2 * CHUNK + 3), (2 * CHUNK + 1, 9 * CHUNK)] {
+            let w = many_weights(len);
+            let total: f64 = w.iter().sum();
+            let mut rng = seeded(11);
+            let mut counts = Vec::new();
+            ResampleMethod::Systematic.counts(&w, n, &mut rng, &mut counts);
+            assert_eq!(counts.iter().map(|&c| c as usize).sum::<usize>(), n);
+            for (c, wi) in counts.iter().zip(&w) {
+                let e = n as f64 * wi / total;
+                assert!((*c as f64) >= (e - 1e-9).floor() && (*c as f64) <= (e + 1e-9).ceil(), "{c} for {e}");
+            }
+            // Uniform fallback over chunks: every particle gets n/len copies, up to one.
+            let zeros = vec![0.0; len];
+            ResampleMethod::Systematic.counts(&zeros, n, &mut rng, &mut counts);
+            assert_eq!(counts.iter().map(|&c| c as usize).sum::<usize>(), n);
+            let e = n as f64 / len as f64;
+            assert!(counts.iter().all(|&c| (c as f64) >= e.floor() && (c as f64) <= e.ceil()));
+        }
+    }
+
+    #[test]
+    fn chunked_systematic_counts_do_not_depend_on_the_thread_count() {
+        let w = many_weights(7 * CHUNK + 5);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut counts = Vec::new();
+            pool.install(|| ResampleMethod::Systematic.counts(&w, w.len(), &mut seeded(5), &mut counts));
+            counts
+        };
+        assert_eq!(run(1), run(2));
+        assert_eq!(run(1), run(3));
+    }
+
+    #[test]
+    fn in_place_over_many_chunks_keeps_the_multiset() {
+        let len = 4 * CHUNK + 33;
+        let w = many_weights(len);
+        for n_new in [len, len - 300, len / 3, len + 2 * CHUNK + 9] {
+            let poses: Vec<Pose2> = (0..len).map(|i| Pose2::new(i as f64, -(i as f64), 0.0)).collect();
+            let mut counts = Vec::new();
+            ResampleMethod::Systematic.counts(&w, n_new, &mut seeded(9), &mut counts);
+            let want_counts = counts.clone();
+            let mut set = ParticleSet::from_poses(&poses);
+            let mut scratch = ResampleScratch::default();
+            resample_in_place_with(&mut set, &mut counts, &mut scratch).unwrap();
+            assert_eq!(set.len(), n_new);
+            let mut got = vec![0u32; len];
+            for (x, y) in set.poses().x.iter().zip(set.poses().y) {
+                assert_eq!(*x, -*y, "a pose was torn apart");
+                got[*x as usize] += 1;
+            }
+            assert_eq!(got, want_counts, "n_new = {n_new}");
+        }
     }
 
     #[test]

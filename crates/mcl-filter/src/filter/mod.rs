@@ -95,7 +95,7 @@ use crate::model::{DualSampler, MotionModel, Proposal, SensorModel};
 use crate::particles::{ParticleSet, PosesMut};
 use crate::pipeline::{self, Workspace, for_each_chunk};
 use crate::proposal::{GaussianProposal, ProposalError};
-use crate::resample::{cumulative_in_place, draw_from_cumulative, resample_in_place, should_resample};
+use crate::resample::{cumulative_in_place, draw_from_cumulative, resample_in_place_with, should_resample};
 use crate::rng::{CHUNK, Rng, seeded};
 use mcl_density_tree::{BeliefTree, PoseBox};
 use mcl_geometry::Pose2;
@@ -366,8 +366,15 @@ impl ParticleFilter {
             let n = self.config.params().particles;
             let n_dual = self.dual_count(dual_on, sampling, n);
             let n_random = self.random_count(n, report.injection_probability).min(n - n_dual);
-            method.counts(self.set.log_weights(), n - n_dual - n_random, &mut self.rng, &mut self.scratch);
-            resample_in_place(&mut self.set, &mut self.scratch).expect("counts have one entry per particle");
+            method.counts_with(
+                self.set.log_weights(),
+                n - n_dual - n_random,
+                &mut self.rng,
+                &mut self.scratch,
+                &mut self.ws.resample,
+            );
+            resample_in_place_with(&mut self.set, &mut self.scratch, &mut self.ws.resample)
+                .expect("counts have one entry per particle");
             self.set.resize(n);
             self.set.set_uniform_weights();
             roles = Some((n_random, n_dual));
@@ -376,9 +383,16 @@ impl ParticleFilter {
                 report.kld_bins = self.kld_counts(&kld, &ctx.root);
             } else {
                 let n_new = anytime.map_or(self.config.params().particles, |a| a.max_particles);
-                method.counts(self.set.log_weights(), n_new, &mut self.rng, &mut self.scratch);
+                method.counts_with(
+                    self.set.log_weights(),
+                    n_new,
+                    &mut self.rng,
+                    &mut self.scratch,
+                    &mut self.ws.resample,
+                );
             }
-            resample_in_place(&mut self.set, &mut self.scratch).expect("counts have one entry per particle");
+            resample_in_place_with(&mut self.set, &mut self.scratch, &mut self.ws.resample)
+                .expect("counts have one entry per particle");
         } else {
             pipeline::delinearize(self.set.log_weights_mut(), lin.log_scale);
         }
