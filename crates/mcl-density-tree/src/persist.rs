@@ -106,8 +106,10 @@ pub enum PersistError {
         found: u8,
     },
     /// The file ended early.
-    #[error("sampler file is truncated: {expected} payload bytes announced, {found} present")]
+    #[error("sampler file is truncated: {part} of {expected} bytes, {found} present")]
     Truncated {
+        /// Which part ended early: `"header"` (fixed length) or `"payload"` (length announced by the header).
+        part: &'static str,
         /// Bytes announced (or header bytes needed).
         expected: u64,
         /// Bytes present.
@@ -241,7 +243,7 @@ fn read_header_bytes<R: Read>(reader: &mut R, path: Option<&Path>) -> Result<[u8
         return Err(PersistError::BadMagic { found: header[..8].try_into().unwrap_or_default() });
     }
     if got < HEADER_LEN {
-        return Err(PersistError::Truncated { expected: HEADER_LEN as u64, found: got as u64 });
+        return Err(PersistError::Truncated { part: "header", expected: HEADER_LEN as u64, found: got as u64 });
     }
     Ok(header)
 }
@@ -290,11 +292,39 @@ fn load_inner<S: SamplerFile, R: Read>(
     let mut payload = Vec::new();
     reader.by_ref().take(len).read_to_end(&mut payload).map_err(io(path))?;
     if (payload.len() as u64) < len {
-        return Err(PersistError::Truncated { expected: len, found: payload.len() as u64 });
+        return Err(PersistError::Truncated { part: "payload", expected: len, found: payload.len() as u64 });
     }
     let found = checksum(&payload);
     if found != sum {
         return Err(PersistError::Checksum { expected: sum, found });
     }
     S::decode(&payload)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression (bad-input corpus, `fixtures/bad/tree-empty.tree`): an empty or header-only file was reported as
+    /// "45 payload bytes announced", although nothing announced them; the message names the header now.
+    #[test]
+    fn a_short_header_is_named_as_the_header() {
+        let fp = Fingerprints { map: 1, features: 2 };
+        for bytes in [&b""[..], &MAGIC[..], &b"MCLDTREE\x01\x00\x00"[..]] {
+            let err = read_header(bytes).unwrap_err();
+            assert!(matches!(err, PersistError::Truncated { part: "header", expected: 45, .. }), "{err}");
+            let text = load(bytes, fp).unwrap_err().to_string();
+            assert_eq!(text, format!("sampler file is truncated: header of 45 bytes, {} present", bytes.len()));
+        }
+        let mut file = Vec::from(MAGIC);
+        file.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        file.extend_from_slice(&fp.map.to_le_bytes());
+        file.extend_from_slice(&fp.features.to_le_bytes());
+        file.push(LearnedSampler::KIND);
+        file.extend_from_slice(&100u64.to_le_bytes());
+        file.extend_from_slice(&0u64.to_le_bytes());
+        file.extend_from_slice(&[0u8; 7]);
+        let text = load(&file[..], fp).unwrap_err().to_string();
+        assert_eq!(text, "sampler file is truncated: payload of 100 bytes, 7 present");
+    }
 }
