@@ -290,8 +290,7 @@ impl BeliefTree {
         if y.len() != n || theta.len() != n || weights.len() != n {
             return Err(BeliefTreeError::LengthMismatch);
         }
-        let clean = |w: f64| if w.is_finite() && w > 0.0 { w } else { 0.0 };
-        self.rebuild_with(x, y, theta, |i| clean(weights[i]));
+        self.rebuild_with(x, y, theta, |i| clean_weight(weights[i]));
         Ok(())
     }
 
@@ -337,33 +336,83 @@ impl BeliefTree {
             total += w;
             items.push(Item { p, w });
         }
-        if total > 0.0 && total.is_finite() {
-            let inv = 1.0 / total;
-            items.iter_mut().for_each(|it| it.w *= inv);
-        } else if !items.is_empty() {
-            let inv = 1.0 / items.len() as f64;
-            items.iter_mut().for_each(|it| it.w = inv);
+        let scale = WeightScale::new(total, items.len());
+        self.grow_from(ItemSamples { items: &mut items, scale });
+        self.scratch = items;
+    }
+
+    /// Rebuilds the tree from weighted poses without copying them: the four slices are reordered together (the
+    /// set of weighted poses is unchanged), headings are wrapped into (−π, π] in place, and poses with a non-finite
+    /// coordinate are moved to the end and ignored. Coordinates outside the root box count as clamped into it, and
+    /// weights are linear, not necessarily normalised; NaN, infinite and negative ones count as zero and are
+    /// overwritten by 0 (for the finite poses). The tree is
+    /// the one [`BeliefTree::rebuild`] builds from the same samples in the same order; this form needs no scratch
+    /// of its own, which keeps a particle filter's memory per particle small.
+    pub fn rebuild_in_place(
+        &mut self,
+        x: &mut [f64],
+        y: &mut [f64],
+        theta: &mut [f64],
+        weights: &mut [f64],
+    ) -> Result<(), BeliefTreeError> {
+        let n = x.len();
+        if y.len() != n || theta.len() != n || weights.len() != n {
+            return Err(BeliefTreeError::LengthMismatch);
         }
-        self.nodes.clear();
-        self.nodes.push(Node::leaf(1.0));
-        if items.is_empty() {
-            self.nodes[0].a = self.prior_density;
-        } else {
-            let root = self.root;
-            let builder = Builder {
-                config: &self.config,
-                scale: [1.0, 1.0, self.config.theta_scale],
-                floor: [0, 1, 2].map(|d| (root.max[d] - root.min[d]) / MARGIN_FLOOR_DIVISOR),
-                prior_density: self.prior_density,
-            };
-            let mut stats = Stats::EMPTY;
-            items.iter().for_each(|it| stats.add(it));
-            builder.grow(&mut self.nodes, 0, &mut items, root, stats, 0);
-            if self.config.smoothing > 0.0 {
-                self.smooth();
+        // Finite poses first, in their order (the non-finite ones go behind them).
+        let mut len = 0;
+        for i in 0..n {
+            let finite = x[i].is_finite() && y[i].is_finite() && theta[i].is_finite();
+            if finite {
+                if i != len {
+                    x.swap(i, len);
+                    y.swap(i, len);
+                    theta.swap(i, len);
+                    weights.swap(i, len);
+                }
+                len += 1;
             }
         }
-        self.scratch = items;
+        let mut total = 0.0;
+        for i in 0..len {
+            theta[i] = wrap_angle(theta[i]);
+            weights[i] = clean_weight(weights[i]);
+            total += weights[i];
+        }
+        let scale = WeightScale::new(total, len);
+        let samples = SoaSamples {
+            x: &mut x[..len],
+            y: &mut y[..len],
+            theta: &mut theta[..len],
+            w: &mut weights[..len],
+            lo: self.root.min,
+            hi: self.root.max,
+            scale,
+        };
+        self.grow_from(samples);
+        Ok(())
+    }
+
+    /// Grows the node array from cleaned samples.
+    fn grow_from<S: Samples>(&mut self, mut samples: S) {
+        self.nodes.clear();
+        self.nodes.push(Node::leaf(1.0));
+        if samples.len() == 0 {
+            self.nodes[0].a = self.prior_density;
+            return;
+        }
+        let root = self.root;
+        let builder = Builder {
+            config: &self.config,
+            scale: [1.0, 1.0, self.config.theta_scale],
+            floor: [0, 1, 2].map(|d| (root.max[d] - root.min[d]) / MARGIN_FLOOR_DIVISOR),
+            prior_density: self.prior_density,
+        };
+        let stats = samples.stats(0..samples.len());
+        builder.grow(&mut self.nodes, 0, &mut samples, root, stats, 0);
+        if self.config.smoothing > 0.0 {
+            self.smooth();
+        }
     }
 
     /// Rewrites the leaf densities with the smoothing term (a top-down pass; see the module documentation).
@@ -566,7 +615,15 @@ impl Builder<'_> {
     }
 
     /// Grows the subtree of `node` over `items` (all inside `bx`, summarised by `stats`).
-    fn grow(&self, nodes: &mut Vec<Node>, node: usize, items: &mut [Item], bx: PoseBox, stats: Stats, depth: u8) {
+    fn grow<S: Samples>(
+        &self,
+        nodes: &mut Vec<Node>,
+        node: usize,
+        items: &mut S,
+        bx: PoseBox,
+        stats: Stats,
+        depth: u8,
+    ) {
         let count = items.len();
         let Stats { w, lo, hi } = stats;
         let cfg = self.config;
@@ -633,16 +690,19 @@ impl Builder<'_> {
         bl.max[dim] = split;
         br.min[dim] = split;
         nodes[node].b = if sl.w + sr.w > 0.0 { sl.w / (sl.w + sr.w) } else { 0.5 };
-        let (li, ri) = items.split_at_mut(cut);
+        let (mut li, mut ri) = items.split(cut);
         if count < PARALLEL_MIN_COUNT {
-            self.grow(nodes, left, li, bl, sl, depth + 1);
-            self.grow(nodes, left + 1, ri, br, sr, depth + 1);
+            self.grow(nodes, left, &mut li, bl, sl, depth + 1);
+            self.grow(nodes, left + 1, &mut ri, br, sr, depth + 1);
             return;
         }
         // Large nodes: grow both subtrees in parallel, each into its own array, then lay them out exactly as the
         // sequential recursion would (left subtree first), so the tree does not depend on the number of threads.
         let (mut a, mut b) = (vec![Node::leaf(0.0)], vec![Node::leaf(0.0)]);
-        rayon::join(|| self.grow(&mut a, 0, li, bl, sl, depth + 1), || self.grow(&mut b, 0, ri, br, sr, depth + 1));
+        rayon::join(
+            || self.grow(&mut a, 0, &mut li, bl, sl, depth + 1),
+            || self.grow(&mut b, 0, &mut ri, br, sr, depth + 1),
+        );
         let base_a = nodes.len();
         let base_b = base_a + a.len() - 1;
         // Node k >= 1 of a subtree array lands at base + k - 1; its root lands at `left` or `left + 1`.
@@ -668,11 +728,11 @@ impl Stats {
     const EMPTY: Stats = Stats { w: 0.0, lo: [f64::INFINITY; 3], hi: [f64::NEG_INFINITY; 3] };
 
     #[inline]
-    fn add(&mut self, it: &Item) {
+    fn add(&mut self, p: [f64; 3], w: f64) {
         // Plain comparisons (the samples are finite) compile to minsd/maxsd, unlike NaN-aware `f64::min`.
-        self.w += it.w;
+        self.w += w;
         for d in 0..3 {
-            let v = it.p[d];
+            let v = p[d];
             self.lo[d] = if v < self.lo[d] { v } else { self.lo[d] };
             self.hi[d] = if v > self.hi[d] { v } else { self.hi[d] };
         }
@@ -680,41 +740,233 @@ impl Stats {
 }
 
 /// Nodes with at least this many samples grow their two subtrees in parallel (rayon); smaller ones sequentially.
-const PARALLEL_MIN_COUNT: usize = 16_384;
+const PARALLEL_MIN_COUNT: usize = 4_096;
 
 /// Number of evenly spaced samples whose median estimates a node's median (exact for smaller nodes).
 const MEDIAN_SAMPLE: usize = 15;
 
-/// The median of `items[..].p[dim]`, exact for at most [`MEDIAN_SAMPLE`] items, otherwise the median of that many
-/// evenly spaced items (rank error about ±6% of the node; the split stays a sample value, so both sides are
-/// non-empty unless ties sit at the minimum). One pass over the items per level instead of a full selection.
-fn median_estimate(items: &[Item], dim: usize) -> f64 {
+/// The median of the samples' coordinate `dim`, exact for at most [`MEDIAN_SAMPLE`] samples, otherwise the median
+/// of that many evenly spaced samples (rank error about ±6% of the node; the split stays a sample value, so both
+/// sides are non-empty unless ties sit at the minimum). One pass over the samples per level instead of a full
+/// selection.
+fn median_estimate<S: Samples>(items: &S, dim: usize) -> f64 {
     let n = items.len();
     let k = n.min(MEDIAN_SAMPLE);
     let mut buf = [0.0f64; MEDIAN_SAMPLE];
     for (j, v) in buf[..k].iter_mut().enumerate() {
-        *v = items[j * n / k].p[dim];
+        *v = items.coord(j * n / k, dim);
     }
     let (_, m, _) = buf[..k].select_nth_unstable_by(k / 2, f64::total_cmp);
     *m
 }
 
-/// Reorders `items` so that those with `p[dim] < split` come first; returns their number and the statistics of
-/// both parts.
+/// Reorders the samples so that those with coordinate `dim` below `split` come first (in their previous order);
+/// returns their number and the statistics of both parts.
 ///
 /// The partition is branch-free (Lomuto's scheme with an unconditional swap): whether a sample goes left is a coin
 /// flip to the branch predictor, and a mispredicted branch per sample and level used to dominate the build.
-fn partition(items: &mut [Item], dim: usize, split: f64) -> (usize, Stats, Stats) {
-    let mut j = 0;
-    for i in 0..items.len() {
-        let less = items[i].p[dim] < split;
-        items.swap(i, j);
-        j += usize::from(less);
+fn partition<S: Samples>(items: &mut S, dim: usize, split: f64) -> (usize, Stats, Stats) {
+    let j = items.partition(dim, split);
+    let n = items.len();
+    (j, items.stats(0..j), items.stats(j..n))
+}
+
+/// Clean linear weight: NaN, infinite and negative weights count as zero.
+#[inline]
+fn clean_weight(w: f64) -> f64 {
+    if w.is_finite() && w > 0.0 { w } else { 0.0 }
+}
+
+/// How stored (clean, unnormalised) weights become normalised ones: `w / total`, or `1 / count` for every sample
+/// when no weight is positive.
+/// Branch-free: `w · inv + uniform`, with one of the two terms zero (stored weights are clean, so finite).
+#[derive(Clone, Copy, Debug)]
+struct WeightScale {
+    inv: f64,
+    uniform: f64,
+}
+
+impl WeightScale {
+    fn new(total: f64, count: usize) -> Self {
+        if total > 0.0 && total.is_finite() {
+            Self { inv: 1.0 / total, uniform: 0.0 }
+        } else {
+            Self { inv: 0.0, uniform: 1.0 / count.max(1) as f64 }
+        }
     }
-    let (mut sl, mut sr) = (Stats::EMPTY, Stats::EMPTY);
-    items[..j].iter().for_each(|it| sl.add(it));
-    items[j..].iter().for_each(|it| sr.add(it));
-    (j, sl, sr)
+
+    #[inline]
+    fn apply(&self, w: f64) -> f64 {
+        w * self.inv + self.uniform
+    }
+}
+
+/// The samples a tree is grown from, reordered by the build: a copy ([`ItemSamples`]) or the caller's own arrays
+/// ([`SoaSamples`]). Both give the same tree for the same samples.
+trait Samples: Send {
+    /// Number of samples.
+    fn len(&self) -> usize;
+    /// Coordinate `d` as stored (compared against split values; a stored value outside the root box compares
+    /// like its clamped value, because every split lies strictly inside the node's box).
+    fn raw(&self, i: usize, d: usize) -> f64;
+    /// Coordinate `d` clamped into the root box.
+    fn coord(&self, i: usize, d: usize) -> f64;
+    /// The point, clamped into the root box.
+    #[inline]
+    fn point(&self, i: usize) -> [f64; 3] {
+        [self.coord(i, 0), self.coord(i, 1), self.coord(i, 2)]
+    }
+    /// Normalised weight.
+    fn weight(&self, i: usize) -> f64;
+    /// Reorders the samples so that those with `raw(·, dim) < split` come first, in their previous order (Lomuto's
+    /// scheme with an unconditional swap, branch-free); returns their number.
+    fn partition(&mut self, dim: usize, split: f64) -> usize;
+    /// Weight and bounding box of the samples in `range`.
+    fn stats(&self, range: std::ops::Range<usize>) -> Stats {
+        let mut st = Stats::EMPTY;
+        for i in range {
+            st.add(self.point(i), self.weight(i));
+        }
+        st
+    }
+    /// The samples before and from `mid`.
+    fn split(&mut self, mid: usize) -> (Self, Self)
+    where
+        Self: Sized;
+}
+
+/// Copied samples (coordinates already clamped and wrapped, weights clean).
+struct ItemSamples<'a> {
+    items: &'a mut [Item],
+    scale: WeightScale,
+}
+
+impl Samples for ItemSamples<'_> {
+    #[inline]
+    fn len(&self) -> usize {
+        self.items.len()
+    }
+    #[inline]
+    fn raw(&self, i: usize, d: usize) -> f64 {
+        self.items[i].p[d]
+    }
+    #[inline]
+    fn coord(&self, i: usize, d: usize) -> f64 {
+        self.items[i].p[d]
+    }
+    #[inline]
+    fn weight(&self, i: usize) -> f64 {
+        self.scale.apply(self.items[i].w)
+    }
+    fn partition(&mut self, dim: usize, split: f64) -> usize {
+        let mut j = 0;
+        for i in 0..self.items.len() {
+            let less = self.items[i].p[dim] < split;
+            self.items.swap(i, j);
+            j += usize::from(less);
+        }
+        j
+    }
+    fn split(&mut self, mid: usize) -> (Self, Self) {
+        let items = std::mem::take(&mut self.items);
+        let (a, b) = items.split_at_mut(mid);
+        (ItemSamples { items: a, scale: self.scale }, ItemSamples { items: b, scale: self.scale })
+    }
+}
+
+impl SoaSamples<'_> {
+    /// Clamping is monotone, so the box of the clamped samples is the clamped box of the samples (an empty box
+    /// stays empty).
+    fn clamp_box(&self, st: &mut Stats) {
+        for d in 0..3 {
+            if st.lo[d] <= st.hi[d] {
+                st.lo[d] = st.lo[d].clamp(self.lo[d], self.hi[d]);
+                st.hi[d] = st.hi[d].clamp(self.lo[d], self.hi[d]);
+            }
+        }
+    }
+}
+
+/// The caller's structure-of-arrays samples (finite, headings wrapped; coordinates clamped and weights cleaned on
+/// reading).
+struct SoaSamples<'a> {
+    x: &'a mut [f64],
+    y: &'a mut [f64],
+    theta: &'a mut [f64],
+    w: &'a mut [f64],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    scale: WeightScale,
+}
+
+impl Samples for SoaSamples<'_> {
+    #[inline]
+    fn len(&self) -> usize {
+        self.x.len()
+    }
+    #[inline]
+    fn raw(&self, i: usize, d: usize) -> f64 {
+        match d {
+            0 => self.x[i],
+            1 => self.y[i],
+            _ => self.theta[i],
+        }
+    }
+    #[inline]
+    fn coord(&self, i: usize, d: usize) -> f64 {
+        let v = self.raw(i, d);
+        // As `f64::clamp` (the value is finite).
+        if v < self.lo[d] {
+            self.lo[d]
+        } else if v > self.hi[d] {
+            self.hi[d]
+        } else {
+            v
+        }
+    }
+    #[inline]
+    fn weight(&self, i: usize) -> f64 {
+        self.scale.apply(self.w[i])
+    }
+    fn partition(&mut self, dim: usize, split: f64) -> usize {
+        let n = self.x.len();
+        let (x, y, t, w) = (&mut self.x[..n], &mut self.y[..n], &mut self.theta[..n], &mut self.w[..n]);
+        let mut j = 0;
+        for i in 0..n {
+            let key = match dim {
+                0 => x[i],
+                1 => y[i],
+                _ => t[i],
+            };
+            let less = key < split;
+            x.swap(i, j);
+            y.swap(i, j);
+            t.swap(i, j);
+            w.swap(i, j);
+            j += usize::from(less);
+        }
+        j
+    }
+    fn stats(&self, range: std::ops::Range<usize>) -> Stats {
+        let mut st = Stats::EMPTY;
+        let (x, y, t, w) = (&self.x[range.clone()], &self.y[range.clone()], &self.theta[range.clone()], &self.w[range]);
+        for (((&x, &y), &t), &w) in x.iter().zip(y).zip(t).zip(w) {
+            st.add([x, y, t], self.scale.apply(w));
+        }
+        self.clamp_box(&mut st);
+        st
+    }
+    fn split(&mut self, mid: usize) -> (Self, Self) {
+        let (xa, xb) = std::mem::take(&mut self.x).split_at_mut(mid);
+        let (ya, yb) = std::mem::take(&mut self.y).split_at_mut(mid);
+        let (ta, tb) = std::mem::take(&mut self.theta).split_at_mut(mid);
+        let (wa, wb) = std::mem::take(&mut self.w).split_at_mut(mid);
+        let (lo, hi, scale) = (self.lo, self.hi, self.scale);
+        (
+            SoaSamples { x: xa, y: ya, theta: ta, w: wa, lo, hi, scale },
+            SoaSamples { x: xb, y: yb, theta: tb, w: wb, lo, hi, scale },
+        )
+    }
 }
 
 #[cfg(test)]
@@ -730,5 +982,46 @@ mod tests {
         assert!(matches!(BeliefTree::new(BeliefTreeConfig::default(), bad_box), Err(BeliefTreeError::BadBox(_))));
         let mut t = BeliefTree::new(BeliefTreeConfig::default(), root).unwrap();
         assert_eq!(t.rebuild(&[0.0], &[], &[0.0], &[1.0]), Err(BeliefTreeError::LengthMismatch));
+    }
+
+    #[test]
+    fn in_place_build_gives_the_copying_build_and_keeps_the_samples() {
+        let root = PoseBox::planar(0.0, 10.0, 0.0, 10.0);
+        let n = 20_000; // above the parallel threshold
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut x, mut y, mut t, mut w) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for i in 0..n {
+            let c = if i % 3 == 0 { 2.0 } else { 7.0 };
+            x.push(c + next() - 0.5 + if i % 101 == 0 { 20.0 } else { 0.0 }); // some outside the box
+            y.push(c + 2.0 * next() - 1.0);
+            t.push(if i % 7 == 0 { 9.0 * next() } else { next() - 0.5 }); // some to be wrapped
+            w.push(match i % 53 {
+                0 => f64::NAN,
+                1 => -1.0,
+                _ => next(),
+            });
+        }
+        x[17] = f64::NAN;
+        t[40] = f64::INFINITY;
+        for smoothing in [0.0, 0.3] {
+            let cfg = BeliefTreeConfig { smoothing, ..Default::default() };
+            let copied = BeliefTree::build(cfg, root, &x, &y, &t, &w).unwrap();
+            let (mut xi, mut yi, mut ti, mut wi) = (x.clone(), y.clone(), t.clone(), w.clone());
+            let mut inplace = BeliefTree::new(cfg, root).unwrap();
+            inplace.rebuild_in_place(&mut xi, &mut yi, &mut ti, &mut wi).unwrap();
+            assert_eq!(copied.leaves(), inplace.leaves());
+            assert_eq!(inplace.scratch.capacity(), 0, "the in-place build needs no copy");
+            // The same weighted samples, reordered (headings wrapped, invalid weights zeroed).
+            let key = |x: f64, y: f64, t: f64, w: f64| (x.to_bits(), y.to_bits(), wrap_angle(t).to_bits(), w.to_bits());
+            let mut a: Vec<_> = (0..n).map(|i| key(x[i], y[i], t[i], clean_weight(w[i]))).collect();
+            let mut b: Vec<_> = (0..n).map(|i| key(xi[i], yi[i], ti[i], wi[i])).collect();
+            a.sort_unstable();
+            b.sort_unstable();
+            assert_eq!(a, b);
+        }
     }
 }

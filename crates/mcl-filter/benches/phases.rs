@@ -45,8 +45,46 @@ fn pieces(m: usize, reps: usize) {
     );
 }
 
+/// Times the belief-tree build from the filter's arrays, copying (`rebuild`) against in place
+/// (`rebuild_in_place`), on the current rayon pool.
+fn trees(m: usize, reps: usize) {
+    use mcl_density_tree::{BeliefTree, BeliefTreeConfig};
+    use std::time::Instant;
+    let root = PoseBox::planar(0.0, 10.0, 0.0, 10.0);
+    let g = mcl_filter::GaussianProposal::new(Pose2::new(5.0, 5.0, 0.3), [0.3, 0.3, 0.1]).unwrap();
+    let mut rng = seeded(4);
+    let poses: Vec<Pose2> = (0..m).map(|_| mcl_filter::Proposal::sample(&g, &mut rng)).collect();
+    let w0: Vec<f64> = (0..m).map(|i| (-0.5 * ((i * 7919 % 977) as f64 / 300.0).powi(2)).exp()).collect();
+    let (x0, y0, t0): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+        poses.iter().map(|p| p.x).collect(),
+        poses.iter().map(|p| p.y).collect(),
+        poses.iter().map(|p| p.theta).collect(),
+    );
+    let mut tree = BeliefTree::new(BeliefTreeConfig::default(), root).unwrap();
+    let (mut copy_us, mut inplace_us) = (0.0, 0.0);
+    for _ in 0..reps {
+        let (mut x, mut y, mut t, mut w) = (x0.clone(), y0.clone(), t0.clone(), w0.clone());
+        let a = Instant::now();
+        tree.rebuild(&x, &y, &t, &w).unwrap();
+        let b = Instant::now();
+        tree.rebuild_in_place(&mut x, &mut y, &mut t, &mut w).unwrap();
+        let c = Instant::now();
+        copy_us += (b - a).as_secs_f64() * 1e6;
+        inplace_us += (c - b).as_secs_f64() * 1e6;
+    }
+    let k = reps as f64;
+    println!("m = {m}: tree build copying {:.1} µs, in place {:.1} µs", copy_us / k, inplace_us / k);
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
+    if args.first().map(String::as_str) == Some("trees") {
+        let m = args.get(1).map_or(10_000, |a| a.parse().expect("m"));
+        let t = args.get(2).map_or(1, |a| a.parse().expect("threads"));
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap();
+        pool.install(|| trees(m, 200));
+        return;
+    }
     if args.first().map(String::as_str) == Some("pieces") {
         let m = args.get(1).map_or(10_000, |a| a.parse().expect("m"));
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();

@@ -76,7 +76,8 @@
 //!
 //! The filter keeps its particles (24 bytes of pose and 8 of log weight each), one `u32` of scratch per particle
 //! (copy counts during resampling, then flags of zeroed samples during the correction), one random stream per chunk,
-//! the belief tree (dual approaches 2 and 3) and the KLD bins (fixed by the root box). [`ParticleFilter::memory`]
+//! the belief tree (dual approaches 2 and 3; built in place by reordering the particles, so only its nodes count,
+//! about 10 bytes per particle) and the KLD bins (fixed by the root box). [`ParticleFilter::memory`]
 //! reports each part.
 
 mod context;
@@ -558,19 +559,16 @@ impl ParticleFilter {
     }
 
     /// Rebuilds the belief tree from the poses in `range`, whose entries of the log-weight array currently hold
-    /// linear weights.
+    /// linear weights; the particles of the range are reordered.
     fn build_tree(&mut self, root: PoseBox, range: Range<usize>) -> Result<(), StepError> {
         if self.tree.as_ref().is_none_or(|t| *t.root_box() != root) {
             self.tree = Some(BeliefTree::new(self.config.params().tree, root)?);
         }
         let tree = self.tree.as_mut().expect("just created");
-        let p = self.set.poses();
-        tree.rebuild(
-            &p.x[range.clone()],
-            &p.y[range.clone()],
-            &p.theta[range.clone()],
-            &self.set.log_weights()[range],
-        )?;
+        // In place: the build reorders the samples of the range (the weighted set is unchanged) instead of copying
+        // them, so a tree costs the filter no per-particle scratch.
+        let (x, y, th, w) = self.set.arrays_mut();
+        tree.rebuild_in_place(&mut x[range.clone()], &mut y[range.clone()], &mut th[range.clone()], &mut w[range])?;
         Ok(())
     }
 
