@@ -64,7 +64,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     }
     let clock = Stopwatch::start();
     let sensors = if args.quick { vec![RangeSensor::Laser] } else { vec![RangeSensor::Laser, RangeSensor::Sonar] };
-    let resolutions_cm: Vec<f64> = if args.quick { vec![64.0, 32.0] } else { vec![64.0, 32.0, 16.0, 8.0] };
+    let resolutions_cm: Vec<f64> = if args.quick { vec![64.0, 32.0] } else { vec![64.0, 32.0, 16.0, 8.0, 4.0] };
     let particles = args
         .particles
         .clone()
