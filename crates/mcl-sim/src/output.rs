@@ -14,13 +14,18 @@ use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, BufRead, BufReader, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, synced, then renamed over `path`.
+/// The temporary name is unique per call (process id and a counter), so threads writing the same file concurrently
+/// never write into one temporary file: the last rename wins, and every version seen under `path` is whole.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    static NEXT: AtomicU64 = AtomicU64::new(0);
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     fs::create_dir_all(dir)?;
     let name = path.file_name().ok_or_else(|| io::Error::other(format!("{} has no file name", path.display())))?;
-    let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+    let k = NEXT.fetch_add(1, Ordering::Relaxed);
+    let tmp = dir.join(format!(".{}.tmp-{}-{k}", name.to_string_lossy(), std::process::id()));
     let result = (|| {
         let mut f = File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -229,6 +234,35 @@ mod tests {
         let (_, table) = Journal::open(&dir, "a").unwrap();
         assert_eq!(table["p"][&2], vec![5.0]);
         assert_eq!(table["p"].len(), 3);
+    }
+
+    /// Regression: the temporary name was the process id alone, so two threads writing one file shared a temporary
+    /// file, and a rename could publish the other thread's half-written bytes.
+    #[test]
+    fn concurrent_writers_of_one_file_never_publish_a_mixture() {
+        let dir = temp_dir("concurrent");
+        let p = dir.join("x.csv");
+        let contents: Vec<Vec<u8>> = (0..4u8).map(|k| vec![b'a' + k; 200_000 + k as usize]).collect();
+        atomic_write(&p, &contents[0]).unwrap();
+        std::thread::scope(|s| {
+            for c in &contents {
+                let p = &p;
+                s.spawn(move || {
+                    for _ in 0..20 {
+                        atomic_write(p, c).unwrap();
+                    }
+                });
+            }
+            s.spawn(|| {
+                for _ in 0..200 {
+                    let seen = fs::read(&p).unwrap();
+                    assert!(contents.contains(&seen), "a reader saw {} bytes that no writer wrote whole", seen.len());
+                }
+            });
+        });
+        assert!(contents.contains(&fs::read(&p).unwrap()));
+        let leftovers = fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).count();
+        assert_eq!(leftovers, 1, "no temporary file is left behind");
     }
 
     #[test]
