@@ -608,6 +608,7 @@ impl Builder<'_> {
     /// Makes `node` internal with a split `dim < split`, pushes two children, and returns the left child's index.
     fn split(&self, nodes: &mut Vec<Node>, node: usize, dim: usize, split: f64) -> usize {
         let left = nodes.len();
+        grow_capacity(nodes, 2);
         nodes.push(Node::leaf(0.0));
         nodes.push(Node::leaf(0.0));
         nodes[node] = Node { a: split, b: 0.5, left: left as u32, dim: dim as u8 };
@@ -711,8 +712,18 @@ impl Builder<'_> {
         };
         nodes[left] = place(a[0], base_a);
         nodes[left + 1] = place(b[0], base_b);
+        grow_capacity(nodes, a.len() + b.len() - 2);
         nodes.extend(a[1..].iter().map(|&n| place(n, base_a)));
         nodes.extend(b[1..].iter().map(|&n| place(n, base_b)));
+    }
+}
+
+/// Makes room for `more` nodes, growing the capacity by a quarter at a time rather than doubling it: the node array
+/// is kept from build to build, so its slack is memory the filter holds per particle (at most a quarter here).
+#[inline]
+fn grow_capacity(nodes: &mut Vec<Node>, more: usize) {
+    if nodes.len() + more > nodes.capacity() {
+        nodes.reserve_exact(more.max(nodes.len() / 4 + 2));
     }
 }
 
