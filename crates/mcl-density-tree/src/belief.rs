@@ -767,8 +767,19 @@ fn median_estimate<S: Samples>(items: &S, dim: usize) -> f64 {
     for (j, v) in buf[..k].iter_mut().enumerate() {
         *v = items.coord(j * n / k, dim);
     }
-    let (_, m, _) = buf[..k].select_nth_unstable_by(k / 2, f64::total_cmp);
-    *m
+    // Insertion sort of at most 15 finite values: cheaper than a general selection at this size, and the median
+    // of the same values is the same number.
+    let b = &mut buf[..k];
+    for i in 1..k {
+        let v = b[i];
+        let mut j = i;
+        while j > 0 && b[j - 1] > v {
+            b[j] = b[j - 1];
+            j -= 1;
+        }
+        b[j] = v;
+    }
+    b[k / 2]
 }
 
 /// Reorders the samples so that those with coordinate `dim` below `split` come first (in their previous order);
@@ -960,9 +971,11 @@ impl Samples for SoaSamples<'_> {
     }
     fn stats(&self, range: std::ops::Range<usize>) -> Stats {
         let mut st = Stats::EMPTY;
-        let (x, y, t, w) = (&self.x[range.clone()], &self.y[range.clone()], &self.theta[range.clone()], &self.w[range]);
-        for (((&x, &y), &t), &w) in x.iter().zip(y).zip(t).zip(w) {
-            st.add([x, y, t], self.scale.apply(w));
+        let x = &self.x[range.clone()];
+        let n = x.len();
+        let (y, t, w) = (&self.y[range.clone()][..n], &self.theta[range.clone()][..n], &self.w[range][..n]);
+        for i in 0..n {
+            st.add([x[i], y[i], t[i]], self.scale.apply(w[i]));
         }
         self.clamp_box(&mut st);
         st
