@@ -1,5 +1,5 @@
-//! Belief-tree benchmark: rebuild from m weighted particles, then 1000 density queries and 1000 samples, at
-//! m = 10³, 10⁴, 10⁵ (SPEC §7: building at most 15% of a Mixture-MCL update).
+//! Belief-tree benchmark: rebuild from m weighted particles (copying, and in place on the caller's arrays as the
+//! filter does), then 1000 density queries and 1000 samples, at m = 10³, 10⁴, 10⁵ (SPEC §7: building at most 15% of a Mixture-MCL update).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use mcl_density_tree::{BeliefTree, BeliefTreeConfig, PoseBox};
@@ -50,6 +50,12 @@ fn bench(c: &mut Criterion) {
             .collect();
         group.bench_with_input(BenchmarkId::new("rebuild", m), &m, |b, _| {
             b.iter(|| tree.rebuild(black_box(&p.x), &p.y, &p.theta, &p.w).unwrap())
+        });
+        // In place, as the filter builds it: each iteration reorders the same copy further (the order only moves
+        // the estimated medians a little; the work per build is the same).
+        let (mut x, mut y, mut t, mut w) = (p.x.clone(), p.y.clone(), p.theta.clone(), p.w.clone());
+        group.bench_with_input(BenchmarkId::new("rebuild_in_place", m), &m, |b, _| {
+            b.iter(|| tree.rebuild_in_place(black_box(&mut x), &mut y, &mut t, &mut w).unwrap())
         });
         tree.rebuild(&p.x, &p.y, &p.theta, &p.w).unwrap();
         group.bench_with_input(BenchmarkId::new("density_x1000", m), &m, |b, _| {

@@ -1,5 +1,5 @@
-//! Filter benchmarks with the toy models: a full MCL and Mixture-MCL update at m = 10³, 10⁴, 10⁵ on 1 and 2
-//! threads, with the toy sensor (the filter's own overhead) and with a sensor that costs about as much as a 60-beam
+//! Filter benchmarks with the toy models: a full MCL and Mixture-MCL update at m = 10², 10³, 10⁴, 10⁵, 10⁶ on 1 and
+//! 2 threads, with the toy sensor (the filter's own overhead) and with a sensor that costs about as much as a 60-beam
 //! likelihood field; resampling alone at m = 10⁵. Before the measurements it prints the share of an update spent
 //! building belief trees and in prediction and correction, from the step reports.
 
@@ -125,10 +125,10 @@ fn updates(c: &mut Criterion) {
     let s = setup();
     for (sensor_name, beams) in [("toy", false), ("60-beam", true)] {
         let mut group = c.benchmark_group(format!("update/{sensor_name}"));
-        group.sample_size(20);
+        group.sample_size(10);
         for threads in [1, 2] {
             let pool = pool(threads);
-            for m in [1000usize, 10_000, 100_000] {
+            for m in [100usize, 1000, 10_000, 100_000, 1_000_000] {
                 group.throughput(Throughput::Elements(m as u64));
                 for algorithm in [Algorithm::Mcl, Algorithm::Mixture] {
                     let mut f = filter(algorithm, m);
