@@ -5,6 +5,11 @@
 //! Every per-particle loop runs in parallel with rayon over chunks of [`CHUNK`] particles; chunk `k` draws from
 //! its own stream (the master generator advanced by `k` jumps, [`crate::rng`]), and reductions are computed per
 //! chunk and combined in chunk order. Results are therefore bit-identical for any number of threads.
+//!
+//! The costly loops (motion sampling, the correction, dual draws) hand rayon one chunk per task rather than letting
+//! it cut the range into a few long runs: on a machine shared with other processes a worker that is descheduled
+//! then holds back at most one chunk, which the other workers cannot steal, instead of a quarter of the set. A task
+//! costs well under a microsecond, against tens of microseconds for a chunk of such a loop.
 
 use crate::model::{MotionModel, Proposal, SensorModel};
 use crate::particles::{Poses, PosesMut};
@@ -69,6 +74,7 @@ where
         .zip(log_w.par_chunks_mut(CHUNK))
         .zip(streams.par_iter_mut())
         .enumerate()
+        .with_max_len(1)
         .for_each(|(k, ((((x, y), theta), w), rng))| f(k, PosesMut { x, y, theta }, w, rng));
 }
 
@@ -92,6 +98,7 @@ pub(crate) fn propagate_with<M: MotionModel>(motion: &M, action: &M::Action, pos
         .zip(y.par_chunks_mut(CHUNK))
         .zip(theta.par_chunks_mut(CHUNK))
         .zip(streams.par_iter_mut())
+        .with_max_len(1)
         .for_each(|(((x, y), theta), rng)| motion.sample(action, PosesMut { x, y, theta }, rng));
 }
 
@@ -275,6 +282,7 @@ pub fn reweight<S: SensorModel>(
         .zip(theta.par_chunks(CHUNK))
         .zip(log_w.par_chunks_mut(CHUNK))
         .zip(dead.par_chunks_mut(CHUNK))
+        .with_max_len(1)
         .map(|((((x, y), theta), w), dead)| {
             let mut buf = [0.0f64; CHUNK];
             let ll = &mut buf[..x.len()];
