@@ -8,4 +8,5 @@ pub mod robot;
 pub mod route_plan;
 pub mod runner;
 pub mod scenario;
+pub mod snapshot;
 pub mod stats;

@@ -32,6 +32,9 @@ enum Command {
     Map(mcl_sim::real::cli::MapArgs),
     Tree(mcl_sim::real::cli::TreeArgs),
     Render(mcl_sim::real::cli::RenderArgs),
+    /// Draw the particle set of one simulated run after chosen steps (the article's Figs. 4, 6, 11, 14): PNGs of
+    /// the map or landmark arena, particles, estimate and true pose, and errors.csv.
+    Snapshot(mcl_sim::snapshot::SnapshotArgs),
 }
 
 fn main() -> ExitCode {
@@ -48,6 +51,7 @@ fn main() -> ExitCode {
         Command::Map(args) => mcl_sim::real::cli::map(&args),
         Command::Tree(args) => mcl_sim::real::cli::tree(&args),
         Command::Render(args) => mcl_sim::real::cli::render(&args),
+        Command::Snapshot(args) => mcl_sim::snapshot::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -139,6 +139,18 @@ impl LandmarkConfig {
 
     /// Runs a filter over a simulated world and returns the position error in cm after every step.
     pub fn run_filter(&self, params: &FilterParams, world: &World, filter_rng: Rng) -> Result<Vec<f64>> {
+        self.run_filter_observed(params, world, filter_rng, &mut |_, _, _| Ok(()))
+    }
+
+    /// [`Self::run_filter`], calling `observe(step, particles, estimate)` after every step (steps count from 1), for
+    /// pictures of the particle set; the observer cannot change the run.
+    pub fn run_filter_observed(
+        &self,
+        params: &FilterParams,
+        world: &World,
+        filter_rng: Rng,
+        observe: &mut dyn FnMut(usize, &ParticleSet, Point2) -> Result<()>,
+    ) -> Result<Vec<f64>> {
         let config = params.validate().context("filter parameters")?;
         let motion = motion_model(self.odometry_alphas)?;
         let sensor = self.camera(self.filter_noise.unwrap_or(self.noise))?;
@@ -154,6 +166,7 @@ impl LandmarkConfig {
             filter.step(&ctx, &world.odometry[t], &world.readings[t]).with_context(|| format!("step {}", t + 1))?;
             let mean = mean_position(filter.particles()).context("no particle has a finite weight")?;
             errors.push(100.0 * mean.distance(world.truth[t + 1].position()));
+            observe(t + 1, filter.particles(), mean)?;
         }
         Ok(errors)
     }

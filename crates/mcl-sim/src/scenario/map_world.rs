@@ -11,7 +11,7 @@ use crate::robot::{Robot, Route};
 use anyhow::{Context, Result};
 use mcl_density_tree::PoseBox;
 use mcl_filter::{DualSampler, Estimator, FilterParams, ParticleFilter, Rng, SensorModel, StepContext};
-use mcl_geometry::{OccupancyGrid, Pose2};
+use mcl_geometry::{OccupancyGrid, Point2, Pose2};
 use mcl_motion::{Odometry, OdometryModel, OdometryParams};
 use mcl_sensors::FreeSpaceUniform;
 use rand::RngExt;
@@ -178,6 +178,18 @@ where
     /// Runs a filter over a recorded world, started as [`RunConfig::start`] says; the position error in cm after
     /// each step.
     pub fn run_filter(&self, params: &FilterParams, world: &RunWorld<S::Reading>, filter_rng: Rng) -> Result<Vec<f64>> {
+        self.run_filter_observed(params, world, filter_rng, &mut |_, _, _| Ok(()))
+    }
+
+    /// [`Self::run_filter`], calling `observe(step, particles, estimate)` after every step (steps count from 1), for
+    /// pictures of the particle set; the observer cannot change the run.
+    pub fn run_filter_observed(
+        &self,
+        params: &FilterParams,
+        world: &RunWorld<S::Reading>,
+        filter_rng: Rng,
+        observe: &mut dyn FnMut(usize, &mcl_filter::ParticleSet, Point2) -> Result<()>,
+    ) -> Result<Vec<f64>> {
         let config = params.validate().context("filter parameters")?;
         let motion = odometry_model(self.run.odometry_alphas)?;
         let ctx = StepContext::new(&motion, &self.sensor, &self.uniform, self.root).with_dual(&self.dual);
@@ -199,6 +211,7 @@ where
                 }
             };
             errors.push(100.0 * p.distance(world.truth[t + 1].position()));
+            observe(t + 1, filter.particles(), p)?;
         }
         Ok(errors)
     }
