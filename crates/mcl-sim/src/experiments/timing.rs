@@ -129,6 +129,8 @@ struct Row {
     resample_us: f64,
     tree_us: f64,
     bytes_per_particle: f64,
+    /// Time of each timed update, in step order (for comparisons over the same updates).
+    totals: Vec<f64>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -159,6 +161,7 @@ impl Measured {
             resample_us: t(|r| r.timing.resample_us),
             tree_us: t(|r| r.timing.tree_us),
             bytes_per_particle: self.bytes_per_particle,
+            totals: self.reports.iter().map(|r| r.timing.total_us).collect(),
         }
     }
 }
@@ -713,17 +716,22 @@ fn summary_markdown(rows: &[Row], config: &Config, load_end: &str) -> String {
                 find(rows, alg, case.sensor, case.raycast, 10_000, 1),
                 find(rows, alg, case.sensor, case.raycast, 1_000_000, 1),
             ) {
-                let ratio = b.update_us_median / (100.0 * a.update_us_median);
+                // Over the same updates of the run: the cost per particle changes as a global localisation
+                // converges, and 10⁶ times fewer updates than 10⁴.
+                let k = b.totals.len().min(a.totals.len());
+                let a_same = median(a.totals[..k].to_vec());
+                let ratio = b.update_us_median / (100.0 * a_same);
                 checks.push(Check {
                     what: format!(
-                        "{}, {}: time linear in m (10⁶ at most 1.2× of 100 × 10⁴)",
+                        "{}, {}: time linear in m (10⁶ at most 1.2× of 100 × 10⁴, over the same {k} updates)",
                         alg_label(alg),
                         case.label()
                     ),
                     holds: ratio <= 1.2,
                     detail: format!(
-                        "{:.0} ms vs 100 × {:.2} ms, {ratio:.2}×",
+                        "{:.0} ms vs 100 × {:.2} ms, {ratio:.2}× (10⁴ over all its updates: {:.2} ms)",
                         b.update_us_median / 1e3,
+                        a_same / 1e3,
                         a.update_us_median / 1e3
                     ),
                 });
