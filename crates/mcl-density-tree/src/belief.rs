@@ -1038,6 +1038,10 @@ mod tests {
             let mut inplace = BeliefTree::new(cfg, root).unwrap();
             inplace.rebuild_in_place(&mut xi, &mut yi, &mut ti, &mut wi).unwrap();
             assert_eq!(copied.leaves(), inplace.leaves());
+            // The parallel splits lay the tree out as the sequential recursion does.
+            let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+            let serial = one.install(|| BeliefTree::build(cfg, root, &x, &y, &t, &w).unwrap());
+            assert_eq!(serial.leaves(), copied.leaves());
             assert_eq!(inplace.scratch.capacity(), 0, "the in-place build needs no copy");
             // The same weighted samples, reordered (headings wrapped, invalid weights zeroed).
             let key = |x: f64, y: f64, t: f64, w: f64| (x.to_bits(), y.to_bits(), wrap_angle(t).to_bits(), w.to_bits());

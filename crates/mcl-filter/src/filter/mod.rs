@@ -946,3 +946,46 @@ fn log_add_exp(a: f64, b: f64) -> f64 {
 fn micros(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e6
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::toy::{ToyDual, ToyMotion, ToySensor};
+    use crate::{UniformBox, seeded};
+
+    /// Bit patterns of the particle set after a few steps of `algorithm` at `m` particles on `threads` threads.
+    fn run(algorithm: Algorithm, m: usize, threads: usize) -> Vec<u64> {
+        let motion = ToyMotion::new([0.05, 0.05, 0.02]).unwrap();
+        let sensor = ToySensor::new([0.1, 0.1, 0.05]).unwrap();
+        let dual = ToyDual::new([0.1, 0.1, 0.05]).unwrap();
+        let root = PoseBox::planar(0.0, 10.0, 0.0, 10.0);
+        let uniform = UniformBox::new(root).unwrap();
+        let ctx = StepContext::new(&motion, &sensor, &uniform, root).with_dual(&dual);
+        let config = FilterParams { algorithm, particles: m, ..Default::default() }.validate().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut filter = ParticleFilter::new(config, 3);
+            filter.init_gaussian(Pose2::new(3.0, 3.0, 0.0), 1.0, 0.5).unwrap();
+            let mut world = seeded(4);
+            let u = [0.2, 0.1, 0.01];
+            let mut truth = Pose2::new(3.0, 3.0, 0.0);
+            for _ in 0..3 {
+                truth = Pose2::new(truth.x + u[0], truth.y + u[1], truth.theta + u[2]);
+                filter.step(&ctx, &u, &sensor.simulate(&truth, &mut world)).unwrap();
+            }
+            let s = filter.particles();
+            let p = s.poses();
+            (0..s.len()).flat_map(|i| [p.x[i], p.y[i], p.theta[i], s.log_weights()[i]].map(f64::to_bits)).collect()
+        })
+    }
+
+    #[test]
+    fn large_sets_are_identical_on_one_and_two_threads() {
+        // Above the sizes at which belief trees split in parallel and resampling leaves cross-chunk leftovers.
+        for algorithm in [Algorithm::Mcl, Algorithm::Mixture, Algorithm::Mixture2] {
+            let one = run(algorithm, 10_000, 1);
+            assert_eq!(one.len(), 40_000);
+            assert!(one == run(algorithm, 10_000, 2), "{algorithm}: 1 and 2 threads differ");
+        }
+    }
+}
