@@ -17,12 +17,13 @@
 //!   `n·wᵢ − ⌊n·wᵢ⌋` by the systematic or the multinomial scheme.
 //!
 //! Weights are linear and need not be normalised; NaN, infinite and negative weights count as zero, and if no weight
-//! is positive every particle counts equally. All schemes are single sequential passes over the weights, so their
-//! result depends on the generator state only, never on the thread count.
+//! is positive every particle counts equally. Systematic resampling runs in parallel over chunks of [`CHUNK`]
+//! weights in closed form; the other schemes are single sequential passes over the weights. Either way the result
+//! depends on the weights and the generator state only, never on the thread count.
 //!
 //! [`resample_in_place`] applies copy counts to a [`ParticleSet`] without a second set of pose arrays: a particle
-//! drawn at least once keeps its slot, and its extra copies fill the slots of particles drawn zero times (and new
-//! slots at the end if the set grows). [`should_resample`] is the selective-resampling policy (resample only when
+//! drawn at least once keeps its slot (if it lies below the new length), and its extra copies fill the slots of
+//! particles drawn zero times (and new slots at the end if the set grows), chunk by chunk in parallel first. [`should_resample`] is the selective-resampling policy (resample only when
 //! the effective sample size falls below a fraction of the set size; Liu and Chen 1995, Doucet et al. 2000).
 
 use crate::particles::{ParticleSet, log_sum_exp};
