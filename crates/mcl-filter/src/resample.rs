@@ -83,8 +83,10 @@ impl ResampleMethod {
     }
 
     /// [`ResampleMethod::counts`] with reusable scratch (no allocation once the scratch has grown).
-    /// [`ResampleMethod::Systematic`] runs in parallel over chunks of [`CHUNK`] weights (see
-    /// [`systematic_counts`]); its counts depend on the weights and the generator only, never on the thread count.
+    /// [`ResampleMethod::Systematic`] runs in parallel over chunks of [`CHUNK`] weights, in closed form (particle `i`
+    /// gets the number of positions `k + u` below its running sum minus those below the previous one, the running
+    /// sums formed from each chunk's offset); its counts depend on the weights and the generator only, never on the
+    /// thread count.
     pub fn counts_with<R: Rng + Clone>(
         &self,
         weights: &[f64],
