@@ -742,8 +742,7 @@ impl Stats {
     fn add(&mut self, p: [f64; 3], w: f64) {
         // Plain comparisons (the samples are finite) compile to minsd/maxsd, unlike NaN-aware `f64::min`.
         self.w += w;
-        for d in 0..3 {
-            let v = p[d];
+        for (d, &v) in p.iter().enumerate() {
             self.lo[d] = if v < self.lo[d] { v } else { self.lo[d] };
             self.hi[d] = if v > self.hi[d] { v } else { self.hi[d] };
         }
