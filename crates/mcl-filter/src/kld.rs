@@ -199,6 +199,32 @@ pub struct BinSet {
 /// Grids with more bins than this use a hash set instead of a bitset.
 const MAX_DENSE_BINS: u64 = 1 << 28;
 
+/// The most bins a grid may have, so that every bin index fits a `u64` with room to spare.
+const MAX_BINS: f64 = (1u64 << 62) as f64;
+
+/// The bin sizes actually used over `root`: the requested ones, or, when they would make more than 2⁶² bins (bins of
+/// 10⁻¹² m and 10⁻¹²° over a room, say), all three enlarged by the same factor until the count fits. Bins that small
+/// hold one particle each either way, so the KLD bound sees the same number of occupied bins.
+fn fitting_bin_sizes(root: &PoseBox, size_xy: f64, size_theta: f64) -> (f64, f64) {
+    let count = |xy: f64, th: f64| {
+        ((root.max[0] - root.min[0]) / xy).ceil().max(1.0)
+            * ((root.max[1] - root.min[1]) / xy).ceil().max(1.0)
+            * (TAU / th).ceil().max(1.0)
+    };
+    // A size that is not a positive number (refused by the parameter validation) means one bin along its axes.
+    let positive = |v: f64| if v > 0.0 { v } else { f64::INFINITY };
+    let (mut xy, mut th) = (positive(size_xy), positive(size_theta));
+    let mut total = count(xy, th);
+    while total > MAX_BINS {
+        // The count falls roughly as the cube of the factor; one step usually suffices, the loop covers the ceilings.
+        let factor = if total.is_finite() { (total / MAX_BINS).cbrt() * 1.01 } else { 1e6 };
+        xy *= factor.max(1.01);
+        th *= factor.max(1.01);
+        total = count(xy, th);
+    }
+    (xy, th)
+}
+
 impl BinSet {
     /// An empty set over `root` with bins of `size_xy` metres and `size_theta` radians (both positive).
     pub fn new(root: &PoseBox, size_xy: f64, size_theta: f64) -> Self {
@@ -209,13 +235,14 @@ impl BinSet {
 
     /// Re-targets the set at a (possibly new) root box and bin size and empties it, reusing its storage.
     pub fn reset(&mut self, root: &PoseBox, size_xy: f64, size_theta: f64) {
+        let (size_xy, size_theta) = fitting_bin_sizes(root, size_xy, size_theta);
         let nx = (((root.max[0] - root.min[0]) / size_xy).ceil().max(1.0)) as u64;
         let ny = (((root.max[1] - root.min[1]) / size_xy).ceil().max(1.0)) as u64;
         let nt = ((TAU / size_theta).ceil().max(1.0)) as u64;
         self.origin = [root.min[0], root.min[1]];
         self.inv_size = [1.0 / size_xy, 1.0 / size_xy, 1.0 / size_theta];
         self.dims = [nx, ny, nt];
-        let total = nx.saturating_mul(ny).saturating_mul(nt);
+        let total = nx * ny * nt;
         self.dense = total <= MAX_DENSE_BINS;
         if self.dense {
             let words = total.div_ceil(64) as usize;
@@ -304,5 +331,25 @@ mod tests {
         bins.clear();
         assert_eq!(bins.occupied(), 0);
         assert!(bins.insert(&Pose2::new(1.0, 1.0, 0.0)));
+    }
+
+    #[test]
+    fn bins_too_small_to_index_are_enlarged_until_the_index_fits() {
+        // 10⁻¹² m and 10⁻¹²° over a 10 m × 10 m box would be ~3.6·10³⁹ bins: the index used to overflow.
+        let root = PoseBox::planar(-5.0, 5.0, -5.0, 5.0);
+        let mut bins = BinSet::new(&root, 1e-12, 1e-12f64.to_radians());
+        let total: f64 = bins.dims.iter().map(|&d| d as f64).product();
+        assert!(total <= MAX_BINS, "{:?}", bins.dims);
+        assert!(!bins.dense);
+        let corner = bins.bin_of(&Pose2::new(5.0, 5.0, PI));
+        assert_eq!(corner, bins.dims[0] * bins.dims[1] * bins.dims[2] - 1);
+        // Still fine enough that nearby distinct poses land in distinct bins.
+        for i in 0..100 {
+            let v = -4.0 + 0.08 * i as f64;
+            assert!(bins.insert(&Pose2::new(v, -v, 0.03 * i as f64 - 1.5)));
+        }
+        assert_eq!(bins.occupied(), 100);
+        // Sizes that fit are used unchanged.
+        assert_eq!(fitting_bin_sizes(&root, 0.5, 0.1), (0.5, 0.1));
     }
 }

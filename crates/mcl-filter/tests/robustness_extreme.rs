@@ -169,8 +169,10 @@ fn parameters_at_the_edges_of_their_ranges_run() {
                 add("epsilon huge", FilterParams { pf_err: 1e12, ..b.clone() });
                 add("confidence near 1", FilterParams { pf_z: 1.0 - 1e-15, ..b.clone() });
                 add("confidence near 0", FilterParams { pf_z: 1e-15, ..b.clone() });
-                // Smaller bins still (1e-12) overflow the u64 bin index over this arena: see docs/reliability.md.
                 add("bins tiny", FilterParams { kld_bin_xy: 1e-4, kld_bin_theta_deg: 1e-4, ..b.clone() });
+                // So small that the bin count would not fit a u64: the histogram enlarges them until it does.
+                add("bins tinier", FilterParams { kld_bin_xy: 1e-12, kld_bin_theta_deg: 1e-12, ..b.clone() });
+                add("bins smallest", FilterParams { kld_bin_xy: 1e-300, kld_bin_theta_deg: 1e-300, ..b.clone() });
                 add("bins huge", FilterParams { kld_bin_xy: 1e12, kld_bin_theta_deg: 1e12, ..b.clone() });
                 add("min = max", FilterParams { min_particles: 300, max_particles: 300, ..b.clone() });
             }
