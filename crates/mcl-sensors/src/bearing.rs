@@ -64,7 +64,7 @@ impl Rect {
     pub fn disc_intersection_area(&self, c: Point2, r: f64) -> f64 {
         let x0 = self.min.x.max(c.x - r);
         let x1 = self.max.x.min(c.x + r);
-        if !(r > 0.0) || x1 <= x0 {
+        if r.is_nan() || r <= 0.0 || x1 <= x0 {
             return 0.0;
         }
         let half = |x: f64| (r * r - (x - c.x) * (x - c.x)).max(0.0).sqrt();

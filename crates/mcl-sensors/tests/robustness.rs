@@ -229,13 +229,13 @@ fn extreme_sensor_parameters_give_finite_weights() {
     let map = &scene.map;
     let d = LikelihoodFieldParams::default();
     let fields = [
-        LikelihoodFieldParams { sigma_hit: 1e-4, ..d.clone() },
-        LikelihoodFieldParams { sigma_hit: 1e3, ..d.clone() },
-        LikelihoodFieldParams { z_hit: 1.0, z_rand: 0.0, ..d.clone() },
-        LikelihoodFieldParams { z_hit: 1e-9, z_rand: 1e-9, ..d.clone() },
-        LikelihoodFieldParams { laser_max_range: 1e-3, ..d.clone() },
-        LikelihoodFieldParams { laser_likelihood_max_dist: 1e-6, ..d.clone() },
-        LikelihoodFieldParams { max_beams: 1, ..d.clone() },
+        LikelihoodFieldParams { sigma_hit: 1e-4, ..d },
+        LikelihoodFieldParams { sigma_hit: 1e3, ..d },
+        LikelihoodFieldParams { z_hit: 1.0, z_rand: 0.0, ..d },
+        LikelihoodFieldParams { z_hit: 1e-9, z_rand: 1e-9, ..d },
+        LikelihoodFieldParams { laser_max_range: 1e-3, ..d },
+        LikelihoodFieldParams { laser_likelihood_max_dist: 1e-6, ..d },
+        LikelihoodFieldParams { max_beams: 1, ..d },
     ];
     let mut ran = 0;
     for (k, p) in fields.iter().enumerate() {
@@ -253,10 +253,10 @@ fn extreme_sensor_parameters_give_finite_weights() {
     }
     let b = BeamModelParams::default();
     let beams = [
-        BeamModelParams { sigma_hit: 1e-4, ..b.clone() },
-        BeamModelParams { lambda_short: 1e3, ..b.clone() },
-        BeamModelParams { z_hit: 1.0, z_short: 0.0, z_max: 0.0, z_rand: 0.0, ..b.clone() },
-        BeamModelParams { z_hit: 0.0, z_short: 0.0, z_max: 0.0, z_rand: 1.0, ..b.clone() },
+        BeamModelParams { sigma_hit: 1e-4, ..b },
+        BeamModelParams { lambda_short: 1e3, ..b },
+        BeamModelParams { z_hit: 1.0, z_short: 0.0, z_max: 0.0, z_rand: 0.0, ..b },
+        BeamModelParams { z_hit: 0.0, z_short: 0.0, z_max: 0.0, z_rand: 1.0, ..b },
     ];
     for (k, p) in beams.iter().enumerate() {
         let Ok(beam) = p.validate(map) else { continue };

@@ -748,9 +748,10 @@ impl ParticleFilter {
                         let k = i % BATCH;
                         if approach == DualApproach::Three && k == 0 {
                             let n = BATCH.min(poses.len() - i);
-                            for j in 0..n {
+                            let [tx, ty, tt] = &mut to_buf;
+                            for ((x, y), t) in tx[..n].iter_mut().zip(&mut ty[..n]).zip(&mut tt[..n]) {
                                 let p = dual.sample(dprep, rng);
-                                (to_buf[0][j], to_buf[1][j], to_buf[2][j]) = (p.x, p.y, p.theta);
+                                (*x, *y, *t) = (p.x, p.y, p.theta);
                             }
                             let [fx, fy, ft] = &mut from_buf;
                             motion.sample_backward_batch(

@@ -105,7 +105,7 @@ impl ExperimentArgs {
             bail!("--runs must be at least 1");
         }
         if let Some(p) = &self.particles
-            && p.iter().any(|&m| m == 0)
+            && p.contains(&0)
         {
             bail!("--particles: every particle count must be at least 1");
         }

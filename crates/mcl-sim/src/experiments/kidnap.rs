@@ -311,7 +311,7 @@ where
 }
 
 fn label(v: &Variant) -> String {
-    let name = match v.algorithm {
+    match v.algorithm {
         Algorithm::Mcl => "MCL".to_string(),
         Algorithm::McLRandom => format!("MCL + random samples ({}%)", v.parameter.unwrap_or(0.0) * 100.0),
         Algorithm::Mixture => "Mixture-MCL".to_string(),
@@ -319,8 +319,7 @@ fn label(v: &Variant) -> String {
         Algorithm::SensorResetting => "Sensor Resetting".to_string(),
         Algorithm::Mixture2 => "Mixture-MCL (approach 2)".to_string(),
         other => other.name().to_string(),
-    };
-    name
+    }
 }
 
 /// Mean of the per-step means over steps `from..=to` (1-based).
@@ -334,8 +333,8 @@ fn window_mean(curve: &[Summary], from: usize, to: usize) -> f64 {
 fn recovery_step(curve: &[Summary], kidnap_after: usize) -> Option<usize> {
     let level = 1.5 * window_mean(curve, kidnap_after - 19, kidnap_after);
     let mut run = 0;
-    for t in kidnap_after..curve.len() {
-        if curve[t].mean <= level {
+    for (t, step) in curve.iter().enumerate().skip(kidnap_after) {
+        if step.mean <= level {
             run += 1;
             if run == 10 {
                 return Some(t + 1 - 9);

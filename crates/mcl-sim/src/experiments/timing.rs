@@ -318,10 +318,10 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
                 mcl_sensors::BeamModelParams { backend: RaycastBackend::Online, ..*model.params() }
                     .validate(&world.map)
                     .context("laser model, on line")?,
-                geometry.clone(),
+                *geometry,
             ),
             RangeModel::Sonar(model) => RangeModel::Sonar(
-                mcl_sensors::SonarParams { backend: RaycastBackend::Online, ..model.params().clone() }
+                mcl_sensors::SonarParams { backend: RaycastBackend::Online, ..*model.params() }
                     .validate(&world.map)
                     .context("sonar model, on line")?,
             ),

@@ -205,7 +205,7 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     let mut particles: Vec<Pose2> = Vec::new();
     let mut observer = |v: &UpdateView<'_>| {
         path.push(v.estimate.position());
-        let draw = renderer.is_some() && k % every == 0;
+        let draw = renderer.is_some() && k.is_multiple_of(every);
         k += 1;
         if !draw || render_error.is_some() {
             return;

@@ -475,11 +475,11 @@ fn layout(file: &str, line: Option<u64>, message: impl Into<String>) -> ParamsEr
     ParamsError { file: file.to_string(), line, key: None, kind: ParamsErrorKind::Layout(message.into()) }
 }
 
+/// The entries of a YAML mapping, each key with its value.
+type Entries<'a> = &'a [(Spanned<String>, Spanned<Node>)];
+
 /// The mapping that holds the parameters: the document itself (flat layout) or `amcl: ros__parameters`.
-fn parameter_map<'a>(
-    file: &str,
-    root: &'a Spanned<Node>,
-) -> Result<&'a [(Spanned<String>, Spanned<Node>)], ParamsError> {
+fn parameter_map<'a>(file: &str, root: &'a Spanned<Node>) -> Result<Entries<'a>, ParamsError> {
     let Node::Map(entries) = &root.value else {
         return Err(layout(
             file,
@@ -487,7 +487,7 @@ fn parameter_map<'a>(
             format!("expected a mapping of parameters, got {}", root.value.kind()),
         ));
     };
-    let nested = |node: &'a Spanned<Node>, path: &str| -> Result<&'a [(Spanned<String>, Spanned<Node>)], ParamsError> {
+    let nested = |node: &'a Spanned<Node>, path: &str| -> Result<Entries<'a>, ParamsError> {
         match node.value.get("ros__parameters") {
             Some(inner) => match &inner.value {
                 Node::Map(e) => Ok(e.as_slice()),

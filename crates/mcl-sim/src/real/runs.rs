@@ -231,7 +231,7 @@ mod tests {
         assert_eq!(last_jump(&traj, &log, 0.5), Some(2.0));
         let smooth = Trajectory::from_poses((0..5).map(|i| (i as f64, Pose2::new(0.1 * i as f64, 0.0, 0.0))));
         assert_eq!(last_jump(&smooth, &log, 0.5), Some(0.0));
-        assert_eq!(journal_get(journal_put(f64::NAN)).is_nan(), true);
+        assert!(journal_get(journal_put(f64::NAN)).is_nan());
         assert_eq!(journal_get(journal_put(2.5)), 2.5);
     }
 

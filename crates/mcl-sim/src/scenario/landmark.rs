@@ -182,8 +182,8 @@ pub fn mean_position(set: &ParticleSet) -> Option<Point2> {
     }
     let poses = set.poses();
     let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
-    for i in 0..set.len() {
-        let w = if lw[i].is_nan() { 0.0 } else { (lw[i] - max).exp() };
+    for (i, &l) in lw.iter().enumerate().take(set.len()) {
+        let w = if l.is_nan() { 0.0 } else { (l - max).exp() };
         sw += w;
         sx += w * poses.x[i];
         sy += w * poses.y[i];
