@@ -202,25 +202,30 @@ const MAX_DENSE_BINS: u64 = 1 << 28;
 /// The most bins a grid may have, so that every bin index fits a `u64` with room to spare.
 const MAX_BINS: f64 = (1u64 << 62) as f64;
 
+/// Bins along x, y and θ over `root` for bins of `xy` metres and `th` radians (at least one along each axis).
+fn bin_counts(root: &PoseBox, xy: f64, th: f64) -> [f64; 3] {
+    [
+        ((root.max[0] - root.min[0]) / xy).ceil().max(1.0),
+        ((root.max[1] - root.min[1]) / xy).ceil().max(1.0),
+        (TAU / th).ceil().max(1.0),
+    ]
+}
+
 /// The bin sizes actually used over `root`: the requested ones, or, when they would make more than 2⁶² bins (bins of
-/// 10⁻¹² m and 10⁻¹²° over a room, say), all three enlarged by the same factor until the count fits. Bins that small
+/// 10⁻¹² m and 10⁻¹²° over a room, say), both enlarged by the same factor until the count fits. Bins that small
 /// hold one particle each either way, so the KLD bound sees the same number of occupied bins.
 fn fitting_bin_sizes(root: &PoseBox, size_xy: f64, size_theta: f64) -> (f64, f64) {
-    let count = |xy: f64, th: f64| {
-        ((root.max[0] - root.min[0]) / xy).ceil().max(1.0)
-            * ((root.max[1] - root.min[1]) / xy).ceil().max(1.0)
-            * (TAU / th).ceil().max(1.0)
-    };
+    let total = |xy: f64, th: f64| bin_counts(root, xy, th).iter().product::<f64>();
     // A size that is not a positive number (refused by the parameter validation) means one bin along its axes.
     let positive = |v: f64| if v > 0.0 { v } else { f64::INFINITY };
     let (mut xy, mut th) = (positive(size_xy), positive(size_theta));
-    let mut total = count(xy, th);
-    while total > MAX_BINS {
+    let mut count = total(xy, th);
+    while count > MAX_BINS {
         // The count falls roughly as the cube of the factor; one step usually suffices, the loop covers the ceilings.
-        let factor = if total.is_finite() { (total / MAX_BINS).cbrt() * 1.01 } else { 1e6 };
+        let factor = if count.is_finite() { (count / MAX_BINS).cbrt() * 1.01 } else { 1e6 };
         xy *= factor.max(1.01);
         th *= factor.max(1.01);
-        total = count(xy, th);
+        count = total(xy, th);
     }
     (xy, th)
 }
@@ -236,9 +241,7 @@ impl BinSet {
     /// Re-targets the set at a (possibly new) root box and bin size and empties it, reusing its storage.
     pub fn reset(&mut self, root: &PoseBox, size_xy: f64, size_theta: f64) {
         let (size_xy, size_theta) = fitting_bin_sizes(root, size_xy, size_theta);
-        let nx = (((root.max[0] - root.min[0]) / size_xy).ceil().max(1.0)) as u64;
-        let ny = (((root.max[1] - root.min[1]) / size_xy).ceil().max(1.0)) as u64;
-        let nt = ((TAU / size_theta).ceil().max(1.0)) as u64;
+        let [nx, ny, nt] = bin_counts(root, size_xy, size_theta).map(|n| n as u64);
         self.origin = [root.min[0], root.min[1]];
         self.inv_size = [1.0 / size_xy, 1.0 / size_xy, 1.0 / size_theta];
         self.dims = [nx, ny, nt];

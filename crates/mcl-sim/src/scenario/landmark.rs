@@ -182,11 +182,11 @@ pub fn mean_position(set: &ParticleSet) -> Option<Point2> {
     }
     let poses = set.poses();
     let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
-    for (i, &l) in lw.iter().enumerate().take(set.len()) {
+    for ((&l, &x), &y) in lw.iter().zip(poses.x).zip(poses.y) {
         let w = if l.is_nan() { 0.0 } else { (l - max).exp() };
         sw += w;
-        sx += w * poses.x[i];
-        sy += w * poses.y[i];
+        sx += w * x;
+        sy += w * y;
     }
     Some(Point2::new(sx / sw, sy / sw))
 }
