@@ -3,6 +3,7 @@
 //! evaluations, for the grid sampler and for nearest-neighbour pools (K = 500).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use mcl_density_tree::sample_in_box;
 use mcl_density_tree::{
     AxisSpec, LearnedSampler, LearnedSamplerBuilder, LearnedSamplerConfig, PoolSamplerBuilder, PoolSamplerConfig,
     PoseBox, PoseSampler,
@@ -26,7 +27,7 @@ fn tuples(n: usize) -> Vec<([f64; 3], Pose2)> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
     (0..n)
         .map(|_| {
-            let p = bounds().sample_uniform(&mut rng);
+            let p = sample_in_box(&bounds(), &mut rng);
             (features(p, &mut rng), Pose2::new(p[0], p[1], p[2]))
         })
         .collect()
@@ -83,10 +84,10 @@ fn bench(c: &mut Criterion) {
     let pool = pb.build().unwrap();
     eprintln!("pool: {} tuples, {:.2} MB", pool.len(), pool.memory_bytes() as f64 / 1e6);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(2);
-    let readings: Vec<[f64; 3]> = (0..64).map(|_| features(bounds().sample_uniform(&mut rng), &mut rng)).collect();
+    let readings: Vec<[f64; 3]> = (0..64).map(|_| features(sample_in_box(&bounds(), &mut rng), &mut rng)).collect();
     let poses: Vec<Pose2> = (0..1000)
         .map(|_| {
-            let p = bounds().sample_uniform(&mut rng);
+            let p = sample_in_box(&bounds(), &mut rng);
             Pose2::new(p[0], p[1], p[2])
         })
         .collect();

@@ -2,7 +2,7 @@
 //! filter does), then 1000 density queries and 1000 samples, at m = 10³, 10⁴, 10⁵ (SPEC §7: building at most 15% of a Mixture-MCL update).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use mcl_density_tree::{BeliefTree, BeliefTreeConfig, PoseBox};
+use mcl_density_tree::{BeliefTree, BeliefTreeConfig, PoseBox, sample_in_box};
 use mcl_geometry::Pose2;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -43,7 +43,7 @@ fn bench(c: &mut Criterion) {
                 if i % 2 == 0 {
                     Pose2::new(p.x[i], p.y[i], p.theta[i])
                 } else {
-                    let q = root.sample_uniform(&mut rng);
+                    let q = sample_in_box(&root, &mut rng);
                     Pose2::new(q[0], q[1], q[2])
                 }
             })

@@ -36,56 +36,18 @@
 //! integrates to one, and [`BeliefTree::sample`] draws from exactly this `b`. The density is precomputed per leaf
 //! when the tree is built, so a query is a descent and one load.
 
-use mcl_geometry::{Pose2, wrap_angle};
+use mcl_geometry::{Pose2, PoseBox, wrap_angle};
 use rand::{Rng, RngExt};
-use serde::{Deserialize, Serialize};
-use std::f64::consts::PI;
 use thiserror::Error;
 
-/// An axis-aligned box over poses `(x, y, θ)`; θ usually spans the whole circle `[−π, π]`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PoseBox {
-    /// Lower corner `(x, y, θ)`.
-    pub min: [f64; 3],
-    /// Upper corner `(x, y, θ)`.
-    pub max: [f64; 3],
-}
-
-impl PoseBox {
-    /// The box `[x0, x1] × [y0, y1] × [−π, π]`.
-    pub fn planar(x0: f64, x1: f64, y0: f64, y1: f64) -> Self {
-        Self { min: [x0, y0, -PI], max: [x1, y1, PI] }
-    }
-
-    /// Volume in m²·rad.
-    pub fn volume(&self) -> f64 {
-        (0..3).map(|d| self.max[d] - self.min[d]).product()
-    }
-
-    /// Whether the box is non-degenerate and finite.
-    pub fn is_valid(&self) -> bool {
-        (0..3).all(|d| self.min[d].is_finite() && self.max[d].is_finite() && self.max[d] > self.min[d])
-    }
-
-    /// Whether a point (θ already wrapped) lies in the box (closed).
-    #[inline]
-    pub fn contains(&self, p: [f64; 3]) -> bool {
-        (0..3).all(|d| p[d] >= self.min[d] && p[d] <= self.max[d])
-    }
-
-    /// A point drawn uniformly from the box.
-    pub fn sample_uniform<R: Rng + ?Sized>(&self, rng: &mut R) -> [f64; 3] {
-        let mut p = [0.0; 3];
-        for (d, v) in p.iter_mut().enumerate() {
-            let u: f64 = rng.random();
-            *v = self.min[d] + u * (self.max[d] - self.min[d]);
-        }
-        p
-    }
+/// A pose drawn uniformly from a box, `(x, y, θ)` in that order, one uniform number per axis.
+pub fn sample_in_box<R: Rng + ?Sized>(bounds: &PoseBox, rng: &mut R) -> [f64; 3] {
+    bounds.point_at([rng.random(), rng.random(), rng.random()])
 }
 
 /// How a belief tree is grown. Names follow the meaning, with the symbol of the module documentation.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct BeliefTreeConfig {
     /// A node with at most this many samples becomes a leaf.
     pub min_leaf_count: usize,
@@ -168,7 +130,8 @@ const LEAF: u8 = 3;
 const MARGIN_FLOOR_DIVISOR: f64 = 1024.0;
 
 /// One node of the preorder array. The left child of an internal node is `left`, the right child `left + 1`.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 struct Node {
     /// Internal: the split value along `dim` (`p[dim] < a` goes left). Leaf: the density `b(x)` inside the leaf.
     a: f64,
@@ -198,28 +161,31 @@ pub struct BeliefLeaf {
 }
 
 /// A kd density tree over weighted poses; see the module documentation for the density it represents.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(try_from = "BeliefTreeData")]
+#[derive(Clone, Debug)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(try_from = "BeliefTreeData"))]
 pub struct BeliefTree {
     config: BeliefTreeConfig,
     root: PoseBox,
     nodes: Vec<Node>,
-    #[serde(skip)]
+    #[cfg_attr(feature = "serde", serde(skip))]
     prior_density: f64,
-    #[serde(skip)]
+    #[cfg_attr(feature = "serde", serde(skip))]
     scratch: Vec<Item>,
-    #[serde(skip)]
+    #[cfg_attr(feature = "serde", serde(skip))]
     smooth_stack: Vec<(usize, PoseBox, f64)>,
 }
 
 /// The serialised form of a [`BeliefTree`], checked before use.
-#[derive(Deserialize)]
+#[cfg(feature = "serde")]
+#[derive(serde::Deserialize)]
 struct BeliefTreeData {
     config: BeliefTreeConfig,
     root: PoseBox,
     nodes: Vec<Node>,
 }
 
+#[cfg(feature = "serde")]
 impl TryFrom<BeliefTreeData> for BeliefTree {
     type Error = BeliefTreeError;
 
@@ -562,7 +528,7 @@ impl BeliefTree {
         let eps = self.config.prior_weight;
         let to_pose = |p: [f64; 3]| Pose2::new(p[0], p[1], p[2]);
         if eps > 0.0 && rng.random::<f64>() < eps {
-            return to_pose(self.root.sample_uniform(rng));
+            return to_pose(sample_in_box(&self.root, rng));
         }
         let mut b = self.root;
         let mut parent_box = self.root;
@@ -584,9 +550,9 @@ impl BeliefTree {
         }
         let s = self.config.smoothing;
         if s > 0.0 && rng.random::<f64>() < s {
-            return to_pose(parent_box.sample_uniform(rng));
+            return to_pose(sample_in_box(&parent_box, rng));
         }
-        to_pose(b.sample_uniform(rng))
+        to_pose(sample_in_box(&b, rng))
     }
 }
 

@@ -22,7 +22,6 @@
 //! Building is parallel over cells (rayon) and deterministic: the same tuples added in the same order give the same
 //! sampler, bit for bit, for any number of threads (builders filled in parallel are merged in a fixed order).
 
-use crate::belief::PoseBox;
 use crate::features::{AxisSpec, FeatureError, FeatureGrid};
 use crate::mass_tree::{
     ConfigError, DirichletPrior, GrownTree, Item, MNode, MassLeaf, MassTreeConfig, PriorSpread, TreeView, grow_tree,
@@ -30,6 +29,7 @@ use crate::mass_tree::{
 };
 use crate::sampler::PoseSampler;
 use crate::support::{FreeSpace, SupportError};
+use mcl_geometry::PoseBox;
 use mcl_geometry::{Pose2, wrap_angle};
 use rand::{Rng, RngExt};
 use rayon::prelude::*;

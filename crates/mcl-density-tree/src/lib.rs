@@ -10,14 +10,18 @@
 //!   samples by `p(o | x) / q̄(x)`. Two variants share the [`PoseSampler`] trait: a fixed [`FeatureGrid`] with a mass
 //!   tree per cell ([`LearnedSampler`]), and nearest-neighbour pools in standardised feature space
 //!   ([`PoolSampler`]). The crate knows no sensor: features are plain `&[f64]`.
+//!
 //! * **Persistence** ([`persist`]): samplers are saved with [postcard](https://docs.rs/postcard) (not bincode,
 //!   whose 3.0.0 release is a non-compiling tombstone and which RUSTSEC-2025-0141 marks unmaintained) under a header
 //!   with the map's and the sensor's fingerprints, so a stale file is refused.
 //!
+//! The learned samplers and their persistence are behind the cargo feature `learned` (on by default); without it the
+//! crate holds belief trees only, which is all a particle filter needs, and does not depend on postcard.
+//!
 //! ```
 //! use mcl_density_tree::{
 //!     AxisSpec, BeliefTree, BeliefTreeConfig, Fingerprints, LearnedSamplerBuilder, LearnedSamplerConfig, PoseBox,
-//!     PoseSampler,
+//!     PoseSampler, sample_in_box,
 //! };
 //! use mcl_geometry::Pose2;
 //! use rand::{RngExt, SeedableRng};
@@ -39,7 +43,7 @@
 //! let axes = vec![AxisSpec::Uniform { min: 0.0, max: 20.0, bins: 20 }];
 //! let mut builder = LearnedSamplerBuilder::new(LearnedSamplerConfig::new(map, axes))?;
 //! for _ in 0..50_000 {
-//!     let p = map.sample_uniform(&mut rng);
+//!     let p = sample_in_box(&map, &mut rng);
 //!     let feature = p[0] + 0.2 * (rng.random::<f64>() - 0.5);
 //!     builder.add(&[feature], Pose2::new(p[0], p[1], p[2]), 1.0)?;
 //! }
@@ -61,24 +65,38 @@
 //! ```
 
 pub mod belief;
+#[cfg(feature = "learned")]
 pub mod features;
+#[cfg(feature = "learned")]
 pub mod learned;
+#[cfg(feature = "learned")]
 pub mod mass_tree;
+#[cfg(feature = "learned")]
 pub mod persist;
+#[cfg(feature = "learned")]
 pub mod pool;
+#[cfg(feature = "learned")]
 pub mod sampler;
+#[cfg(feature = "learned")]
 pub mod support;
 
-pub use belief::{BeliefLeaf, BeliefTree, BeliefTreeConfig, BeliefTreeError, PoseBox};
+pub use belief::{BeliefLeaf, BeliefTree, BeliefTreeConfig, BeliefTreeError, sample_in_box};
+#[cfg(feature = "learned")]
 pub use features::{AxisSpec, FeatureError, FeatureGrid};
+#[cfg(feature = "learned")]
 pub use learned::{
     CellQuery, CellStats, Component, FallbackConfig, FallbackRule, InputCounts, LearnedError, LearnedSampler,
     LearnedSamplerBuilder, LearnedSamplerConfig, QuerySource, SamplerStats, TreeId,
 };
+#[cfg(feature = "learned")]
 pub use mass_tree::{ConfigError, DirichletPrior, MassLeaf, MassTreeConfig, PriorSpread, SplitRule};
-pub use persist::{
-    FingerprintKind, Fingerprints, PersistError, SamplerFile, load, load_from_path, load_sampler, save, save_to_path,
-};
+/// The box of poses every tree and sampler is defined over, re-exported from `mcl-geometry`.
+pub use mcl_geometry::PoseBox;
+#[cfg(feature = "learned")]
+pub use persist::{FingerprintKind, Fingerprints, PersistError, SamplerFile, load, load_from_path, load_sampler, save};
+#[cfg(feature = "learned")]
 pub use pool::{PoolQuery, PoolSampler, PoolSamplerBuilder, PoolSamplerConfig};
+#[cfg(feature = "learned")]
 pub use sampler::PoseSampler;
+#[cfg(feature = "learned")]
 pub use support::{FreeSpace, SupportError};

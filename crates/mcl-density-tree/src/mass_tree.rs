@@ -36,8 +36,9 @@
 //! the split dimension, which child the probability belongs to, and the right child's index. A leaf is one node,
 //! so a tree of `L` leaves takes `(2L − 1) · 12` bytes.
 
-use crate::belief::PoseBox;
+use crate::belief::sample_in_box;
 use crate::support::FreeSpace;
+use mcl_geometry::PoseBox;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -415,7 +416,7 @@ pub(crate) fn uniform_sample<R: Rng + ?Sized>(root: &PoseBox, support: Option<&F
             let t = root.min[2] + rng.random::<f64>() * (root.max[2] - root.min[2]);
             [x, y, t]
         }
-        None => root.sample_uniform(rng),
+        None => sample_in_box(&root, rng),
     }
 }
 
@@ -477,7 +478,7 @@ impl TreeView<'_> {
                 i = n.right();
             }
         }
-        bx.sample_uniform(rng)
+        sample_in_box(&bx, rng)
     }
 
     /// Every leaf with its box and probability (the tree's own, without the separate prior component).

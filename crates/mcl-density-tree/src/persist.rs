@@ -187,25 +187,6 @@ fn save_inner<S: SamplerFile, W: Write>(
     writer.flush().map_err(io(path))
 }
 
-/// Writes a sampler file atomically: into a temporary file in the same directory, synced, then renamed over
-/// `path`, so a reader never sees a half-written file.
-pub fn save_to_path<S: SamplerFile>(path: &Path, sampler: &S, fingerprints: Fingerprints) -> Result<(), PersistError> {
-    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "sampler".into());
-    let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
-    let result = (|| {
-        let file = std::fs::File::create(&tmp).map_err(io(Some(&tmp)))?;
-        let mut w = std::io::BufWriter::new(file);
-        save_inner(&mut w, sampler, fingerprints, Some(&tmp))?;
-        let file = w.into_inner().map_err(|e| PersistError::Io { path: Some(tmp.clone()), source: e.into_error() })?;
-        file.sync_all().map_err(io(Some(&tmp)))?;
-        std::fs::rename(&tmp, path).map_err(io(Some(path)))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
-
 /// Reads a [`LearnedSampler`] and checks that it was built for the expected map and sensor.
 pub fn load<R: Read>(reader: R, expected: Fingerprints) -> Result<LearnedSampler, PersistError> {
     load_sampler(reader, expected)

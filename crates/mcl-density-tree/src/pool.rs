@@ -16,13 +16,13 @@
 //!   one byte of kd-tree), so 10⁶ tuples of 3 features take 29 MB; use fewer tuples (a few 10⁵) to stay within a
 //!   20 MB budget, or the grid sampler, whose size follows its leaves instead.
 
-use crate::belief::PoseBox;
 use crate::features::FeatureError;
 use crate::learned::{InputCounts, LearnedError};
 use crate::mass_tree::{DirichletPrior, Item, MNode, MassLeaf, MassTreeConfig, PriorSpread, TreeView, grow_tree};
 use crate::persist::{PersistError, SamplerFile, decode_validated};
 use crate::sampler::PoseSampler;
 use crate::support::FreeSpace;
+use mcl_geometry::PoseBox;
 use mcl_geometry::{Pose2, wrap_angle};
 use rand::Rng;
 use serde::{Deserialize, Serialize};

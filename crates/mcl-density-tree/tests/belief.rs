@@ -2,7 +2,7 @@
 //! of the points inside them (brute force), the tree follows a known density, it is positive everywhere, and its
 //! samples follow its density (χ² over the leaves). Fixed seeds throughout.
 
-use mcl_density_tree::{BeliefLeaf, BeliefTree, BeliefTreeConfig, PoseBox};
+use mcl_density_tree::{BeliefLeaf, BeliefTree, BeliefTreeConfig, PoseBox, sample_in_box};
 use mcl_geometry::{Pose2, wrap_angle};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -107,7 +107,7 @@ fn check(tree: &BeliefTree, points: &Points, seed: u64) {
 
     let mut rng = Rng::seed_from_u64(seed);
     for _ in 0..2000 {
-        let p = root.sample_uniform(&mut rng);
+        let p = sample_in_box(&root, &mut rng);
         let l = leaf_of(&leaves, &root, p);
         let d = tree.density(&Pose2 { x: p[0], y: p[1], theta: p[2] });
         assert_eq!(d, leaves[l].density, "density at {p:?}");
@@ -436,7 +436,7 @@ fn serialised_trees_round_trip_and_corrupt_ones_are_refused() {
     assert_eq!(t.leaves(), back.leaves());
     let mut rng = Rng::seed_from_u64(1);
     for _ in 0..100 {
-        let p = root().sample_uniform(&mut rng);
+        let p = sample_in_box(&root(), &mut rng);
         let q = Pose2::new(p[0], p[1], p[2]);
         assert_eq!(t.density(&q), back.density(&q));
     }

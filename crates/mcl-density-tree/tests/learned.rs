@@ -4,6 +4,7 @@
 //! that the density integrates to one, that every leaf is non-zero, the fallbacks, determinism, and the free-space
 //! prior. Fixed seeds throughout.
 
+use mcl_density_tree::sample_in_box;
 use mcl_density_tree::{
     AxisSpec, Component, DirichletPrior, FallbackConfig, FallbackRule, FeatureError, FreeSpace, LearnedError,
     LearnedSampler, LearnedSamplerBuilder, LearnedSamplerConfig, MassLeaf, MassTreeConfig, PoseBox, PoseSampler,
@@ -32,7 +33,7 @@ fn synthetic(n: usize, seed: u64) -> Vec<([f64; 2], Pose2)> {
     let mut rng = Rng::seed_from_u64(seed);
     (0..n)
         .map(|_| {
-            let p = bounds().sample_uniform(&mut rng);
+            let p = sample_in_box(&bounds(), &mut rng);
             let nx: f64 = StandardNormal.sample(&mut rng);
             let ny: f64 = StandardNormal.sample(&mut rng);
             ([p[0] + SIGMA * nx, p[1] + SIGMA * ny], Pose2::new(p[0], p[1], p[2]))
@@ -154,7 +155,7 @@ fn importance_weighted_training_concentrates_too() {
             let (nx, ny): (f64, f64) = (StandardNormal.sample(&mut rng), StandardNormal.sample(&mut rng));
             let f = [tx + SIGMA * nx, ty + SIGMA * ny];
             for _ in 0..200 {
-                let p = bounds().sample_uniform(&mut rng);
+                let p = sample_in_box(&bounds(), &mut rng);
                 let w = (-((f[0] - p[0]).powi(2) + (f[1] - p[1]).powi(2)) / (2.0 * SIGMA * SIGMA)).exp();
                 b.add(&f, Pose2::new(p[0], p[1], p[2]), w).unwrap();
             }
@@ -263,7 +264,7 @@ fn densities_integrate_to_one_and_every_leaf_is_positive() {
                 let n = 200_000;
                 let vals: Vec<f64> = (0..n)
                     .map(|_| {
-                        let p = root.sample_uniform(&mut rng);
+                        let p = sample_in_box(&root, &mut rng);
                         s.log_density_prepared(&q, &Pose2::new(p[0], p[1], p[2])).exp() * root.volume()
                     })
                     .collect();
@@ -444,7 +445,7 @@ fn free_space_prior_stays_in_free_space_and_exact() {
     let n = 100_000;
     let mut vals = Vec::with_capacity(n);
     for _ in 0..n {
-        let p = bounds().sample_uniform(&mut rng);
+        let p = sample_in_box(&bounds(), &mut rng);
         vals.push(s.log_density_prepared(&q, &Pose2::new(p[0], p[1], p[2])).exp() * bounds().volume());
     }
     let mean = vals.iter().sum::<f64>() / n as f64;

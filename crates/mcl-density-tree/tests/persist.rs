@@ -3,9 +3,10 @@
 //! give errors, never panics.
 
 use mcl_density_tree::persist::{FORMAT_VERSION, MAGIC, read_header};
+use mcl_density_tree::sample_in_box;
 use mcl_density_tree::{
     AxisSpec, FingerprintKind, Fingerprints, FreeSpace, LearnedSampler, LearnedSamplerBuilder, LearnedSamplerConfig,
-    PersistError, PoseBox, PoseSampler, load, load_from_path, save, save_to_path,
+    PersistError, PoseBox, PoseSampler, load, load_from_path, save,
 };
 use mcl_geometry::{Fnv1a64, Pose2};
 use rand::{RngExt, SeedableRng};
@@ -25,7 +26,7 @@ fn sampler(n: usize, with_support: bool) -> LearnedSampler {
     }
     let mut rng = Rng::seed_from_u64(1);
     for _ in 0..n {
-        let p = bounds.sample_uniform(&mut rng);
+        let p = sample_in_box(&bounds, &mut rng);
         let f = [p[0] + 0.3 * (rng.random::<f64>() - 0.5), p[1] + p[2].cos()];
         b.add(&f, Pose2::new(p[0], p[1], p[2]), 0.5 + rng.random::<f64>()).unwrap();
     }
@@ -66,22 +67,17 @@ fn round_trip_gives_an_identical_sampler() {
 }
 
 #[test]
-fn save_to_path_is_atomic_and_loads_back() {
+fn files_load_back_and_missing_files_are_named() {
     let dir = std::env::temp_dir().join(format!("mcl-density-tree-persist-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("office.tree");
     let s = sampler(5_000, false);
-    save_to_path(&path, &s, FP).unwrap();
-    // Overwriting leaves no temporary file behind.
-    save_to_path(&path, &s, FP).unwrap();
-    let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert_eq!(names, vec![std::ffi::OsString::from("office.tree")]);
+    std::fs::write(&path, bytes_of(&s)).unwrap();
     let back = load_from_path(&path, FP).unwrap();
     same_behaviour(&s, &back);
-    // A directory that does not exist: an I/O error naming the file.
-    let err = save_to_path(&dir.join("missing").join("x.tree"), &s, FP).unwrap_err();
-    assert!(matches!(err, PersistError::Io { path: Some(_), .. }), "{err}");
+    // A file that does not exist: an I/O error naming it.
     let err = load_from_path(&dir.join("nope.tree"), FP).unwrap_err();
+    assert!(matches!(err, PersistError::Io { path: Some(_), .. }), "{err}");
     assert!(err.to_string().contains("nope.tree"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -3,6 +3,7 @@
 //! density's normalisation, and persistence under their own file kind.
 
 use mcl_density_tree::persist::load_sampler;
+use mcl_density_tree::sample_in_box;
 use mcl_density_tree::{
     FeatureError, Fingerprints, LearnedError, PersistError, PoolSampler, PoolSamplerBuilder, PoolSamplerConfig,
     PoseBox, PoseSampler, save,
@@ -25,7 +26,7 @@ fn pool(n: usize, seed: u64, k: u32) -> PoolSampler {
     let mut b = PoolSamplerBuilder::new(cfg).unwrap();
     let mut rng = Rng::seed_from_u64(seed);
     for _ in 0..n {
-        let p = bounds().sample_uniform(&mut rng);
+        let p = sample_in_box(&bounds(), &mut rng);
         let (nx, ny): (f64, f64) = (StandardNormal.sample(&mut rng), StandardNormal.sample(&mut rng));
         b.add(&[p[0] + SIGMA * nx, p[1] + SIGMA * ny], Pose2::new(p[0], p[1], p[2]), 1.0).unwrap();
     }

@@ -4,13 +4,13 @@
 //! building belief trees and in prediction and correction, from the step reports.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use mcl_density_tree::PoseBox;
 use mcl_filter::toy::{ToyDual, ToyMotion, ToySensor};
 use mcl_filter::{
     Algorithm, FilterParams, ParticleFilter, ParticleSet, Poses, ResampleMethod, SensorModel, StepContext, UniformBox,
     resample, seeded,
 };
 use mcl_geometry::Pose2;
+use mcl_geometry::PoseBox;
 use std::hint::black_box;
 
 /// The toy sensor evaluated `beams` times per pose (the sum divided back), to cost like a real beam model.

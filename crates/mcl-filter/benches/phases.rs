@@ -3,10 +3,10 @@
 //! e.g. `-- 10000 1,2 200 mcl,mixture`. It steps the filters of every thread count in turn (interleaved) and prints
 //! the mean of each [`mcl_filter::StepTiming`] field and the 1-thread / n-thread ratio of the update.
 
-use mcl_density_tree::PoseBox;
 use mcl_filter::toy::{ToyDual, ToyMotion, ToySensor};
 use mcl_filter::{Algorithm, FilterParams, ParticleFilter, StepContext, StepTiming, UniformBox, seeded};
 use mcl_geometry::Pose2;
+use mcl_geometry::PoseBox;
 
 /// Times the pieces of the resampling phase alone on one thread: linearising the weights, systematic counts,
 /// applying them in place, resetting the weights.

@@ -17,7 +17,7 @@
 //! Bins are the cells of a regular grid over `(x, y, θ)` (default 0.5 m × 0.5 m × 10°, as nav2_amcl). [`BinSet`]
 //! counts the occupied ones; its memory is fixed by the map's bounding box, not by the number of particles.
 
-use mcl_density_tree::PoseBox;
+use mcl_geometry::PoseBox;
 use mcl_geometry::{Pose2, wrap_angle};
 use std::collections::HashSet;
 use std::f64::consts::{PI, TAU};

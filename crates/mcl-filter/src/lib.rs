@@ -21,7 +21,7 @@
 //! Mixture-MCL on the toy system, localising globally from a uniform start:
 //!
 //! ```
-//! use mcl_density_tree::PoseBox;
+//! use mcl_geometry::PoseBox;
 //! use mcl_filter::toy::{ToyDual, ToyMotion, ToySensor};
 //! use mcl_filter::{Algorithm, Estimator, FilterParams, ParticleFilter, StepContext, UniformBox, seeded};
 //! use mcl_geometry::Pose2;
@@ -65,7 +65,7 @@ pub mod toy;
 
 /// The pose type of the state space, and the box of belief trees, re-exported so that a crate using only the filter
 /// can name them.
-pub use mcl_density_tree::PoseBox;
+pub use mcl_geometry::PoseBox;
 pub use mcl_geometry::{Pose2, wrap_angle};
 
 pub use estimate::{ClusterConfig, Estimate, Estimator, mean_and_covariance};
@@ -73,9 +73,12 @@ pub use filter::{
     Algorithm, DualApproach, DualWeighting, FilterConfig, FilterParams, InitError, MemoryUse, NoDual, ParamsError,
     ParticleFilter, Recovery, StepContext, StepError, StepReport, StepTiming, UsedWeighting,
 };
-pub use model::{DualSampler, MotionModel, Proposal, SensorModel};
+pub use model::{BackwardMotion, DualSampler, MotionDensity, MotionModel, Proposal, SensorModel};
 pub use particles::{ParticleSet, Poses, PosesMut, effective_sample_size, log_sum_exp};
 pub use proposal::{GaussianProposal, ProposalError, UniformBox};
+/// The random-number crate the [`Rng`] streams implement, re-exported so that models written against this crate
+/// can draw without depending on `rand` themselves.
+pub use rand;
 pub use resample::{ResampleMethod, ResampleScratch, resample, resample_in_place, resample_in_place_with};
 pub use rng::{CHUNK, Rng, chunk_streams, fill_chunk_streams, seeded, seeded_for};
 

@@ -9,21 +9,29 @@ use crate::particles::{Poses, PosesMut};
 use crate::rng::Rng;
 use mcl_geometry::Pose2;
 
-/// A motion model p(x′ | x, a) (the article's §2.2; Probabilistic Robotics ch. 5).
+/// A motion model p(x′ | x, a) (the article's §2.2; Probabilistic Robotics ch. 5): all that regular MCL and its
+/// baselines need. Dual approach 1 also needs [`MotionDensity`], approach 3 [`BackwardMotion`].
 pub trait MotionModel: Sync {
     /// The control or odometry reading `a` that drives one prediction.
     type Action: Sync;
 
     /// Replaces every pose `x` in `poses` by a sample `x′ ~ p(x′ | x, a)`.
     fn sample(&self, action: &Self::Action, poses: PosesMut<'_>, rng: &mut Rng);
+}
 
-    /// `log p(x′ | x, a)` in closed form (needed by dual approach 1, eq. 18). Returns −∞ where the density is zero.
+/// The closed-form density of a motion model, `p(x′ | x, a)`: needed by dual approach 1 (eq. 18) and by grid
+/// Markov localisation, not by regular MCL.
+pub trait MotionDensity: MotionModel {
+    /// `log p(x′ | x, a)` in closed form. Returns −∞ where the density is zero.
     fn log_density(&self, to: &Pose2, from: &Pose2, action: &Self::Action) -> f64;
+}
 
-    /// A predecessor `x ~ p(x′ | x, a) / π(x′ | a)` of `to` (needed by dual approach 3, eqs. 22–23).
+/// Backward sampling through a motion model: needed by dual approach 3 (eqs. 22–23), not by regular MCL.
+pub trait BackwardMotion: MotionModel {
+    /// A predecessor `x ~ p(x′ | x, a) / π(x′ | a)` of `to`.
     fn sample_backward(&self, to: &Pose2, action: &Self::Action, rng: &mut Rng) -> Pose2;
 
-    /// The batched form of [`MotionModel::sample_backward`]: `from[i]` becomes a predecessor of `to[i]`. Models
+    /// The batched form of [`BackwardMotion::sample_backward`]: `from[i]` becomes a predecessor of `to[i]`. Models
     /// override it to condition on the action once per batch; the default calls `sample_backward` per pose.
     fn sample_backward_batch(&self, action: &Self::Action, to: Poses<'_>, mut from: PosesMut<'_>, rng: &mut Rng) {
         for i in 0..to.len().min(from.len()) {

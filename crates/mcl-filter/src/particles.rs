@@ -5,7 +5,6 @@
 
 use mcl_geometry::Pose2;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 /// Read-only view of a batch of poses: parallel slices `x`, `y`, `theta` of equal length.
 #[derive(Clone, Copy, Debug)]
@@ -140,7 +139,8 @@ impl<'a> PosesMut<'a> {
 ///
 /// Invariant: all four arrays have the same length. Log weights need not be normalised; [`ParticleSet::normalize`]
 /// makes `Σ exp(log_w) = 1` by log-sum-exp.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ParticleSet {
     x: Vec<f64>,
     y: Vec<f64>,

@@ -4,7 +4,8 @@
 
 use crate::model::Proposal;
 use crate::rng::Rng;
-use mcl_density_tree::PoseBox;
+use mcl_density_tree::sample_in_box;
+use mcl_geometry::PoseBox;
 use mcl_geometry::{Pose2, wrap_angle};
 use rand_distr::{Distribution, StandardNormal};
 use std::f64::consts::{PI, TAU};
@@ -54,7 +55,7 @@ impl UniformBox {
 
 impl Proposal for UniformBox {
     fn sample(&self, rng: &mut Rng) -> Pose2 {
-        let p = self.bounds.sample_uniform(rng);
+        let p = sample_in_box(&self.bounds, rng);
         Pose2::new(p[0], p[1], p[2])
     }
 

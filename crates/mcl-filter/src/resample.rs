@@ -31,14 +31,14 @@ use crate::rng::CHUNK;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, Exp1};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 use thiserror::Error;
 
 /// A resampling scheme (see the module documentation for the distribution of copy counts each one produces).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum ResampleMethod {
     /// n i.i.d. draws (sorted uniforms merged with the cumulative weights).
     Multinomial,

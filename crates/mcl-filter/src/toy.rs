@@ -9,7 +9,7 @@
 //! Heading differences are wrapped into (−π, π]; with spreads far below π the densities are those of the linear
 //! system (wrapping never matters).
 
-use crate::model::{DualSampler, MotionModel, SensorModel};
+use crate::model::{BackwardMotion, DualSampler, MotionDensity, MotionModel, SensorModel};
 use crate::particles::{Poses, PosesMut};
 use crate::rng::Rng;
 use mcl_geometry::{Pose2, wrap_angle};
@@ -96,12 +96,16 @@ impl MotionModel for ToyMotion {
             theta[i] = wrap_angle(theta[i] + u[2] + e[2]);
         }
     }
+}
 
+impl MotionDensity for ToyMotion {
     fn log_density(&self, to: &Pose2, from: &Pose2, u: &[f64; 3]) -> f64 {
         let d = [to.x - from.x - u[0], to.y - from.y - u[1], to.theta - from.theta - u[2]];
         log_gauss3(d, &self.0.inv, self.0.log_norm)
     }
+}
 
+impl BackwardMotion for ToyMotion {
     fn sample_backward(&self, to: &Pose2, u: &[f64; 3], rng: &mut Rng) -> Pose2 {
         let e = self.0.noise(rng);
         Pose2::new(to.x - u[0] - e[0], to.y - u[1] - e[1], to.theta - u[2] - e[2])

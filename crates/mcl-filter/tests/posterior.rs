@@ -39,7 +39,7 @@ fn case(name: &'static str, algorithm: Algorithm, approach: Option<DualApproach>
 }
 
 /// Runs one case at every size; returns the errors per size.
-fn run<M: mcl_filter::MotionModel<Action = [f64; 3]>>(
+fn run<M: mcl_filter::MotionDensity<Action = [f64; 3]> + mcl_filter::BackwardMotion>(
     c: &Case,
     motion: &M,
     toy: &Toy,

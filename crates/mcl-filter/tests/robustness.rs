@@ -260,7 +260,7 @@ fn misuse_is_an_error_and_leaves_the_set_unchanged() {
     filter.init_gaussian(Pose2::new(5.0, 5.0, 0.0), 0.3, 0.1).unwrap();
     let before = filter.particles().clone();
     assert_eq!(filter.step(&no_dual, &[0.0; 3], &good), Err(StepError::MissingDualSampler("mixture")));
-    let flat = mcl_density_tree::PoseBox::planar(0.0, 0.0, 0.0, 1.0);
+    let flat = mcl_geometry::PoseBox::planar(0.0, 0.0, 0.0, 1.0);
     let bad_root = StepContext { root: flat, ..no_dual };
     assert!(matches!(filter.step(&bad_root, &[0.0; 3], &good), Err(StepError::BadRootBox(_))));
     let densityless = Densityless(w.dual.0);

@@ -13,10 +13,10 @@
 
 use crate::grid::{Grid, Occupancy, OccupancyGrid};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 /// Which cells count as obstacles for [`distance_transform_with`].
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct DistanceTransformConfig {
     /// Whether unknown cells count as obstacles (default `false`: only occupied cells do, as nav2_amcl's likelihood
     /// field).

@@ -7,7 +7,6 @@
 //! Cells are stored row by row from the bottom: index `iy * width + ix`.
 
 use crate::pose::{Point2, Pose2};
-use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// Why a grid could not be made.
@@ -45,8 +44,9 @@ pub enum GridError {
 ///
 /// Serialised as its four defining fields (`width`, `height`, `resolution`, `origin`); deserialising validates them
 /// as [`GridGeometry::new`] does, so a stored geometry can never be invalid.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "GeometryFields", into = "GeometryFields")]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(try_from = "GeometryFields", into = "GeometryFields"))]
 pub struct GridGeometry {
     width: usize,
     height: usize,
@@ -59,7 +59,8 @@ pub struct GridGeometry {
 }
 
 /// The serialised form of a [`GridGeometry`].
-#[derive(Serialize, Deserialize)]
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
 struct GeometryFields {
     width: usize,
     height: usize,
@@ -67,6 +68,7 @@ struct GeometryFields {
     origin: Pose2,
 }
 
+#[cfg(feature = "serde")]
 impl TryFrom<GeometryFields> for GridGeometry {
     type Error = GridError;
     fn try_from(f: GeometryFields) -> Result<Self, GridError> {
@@ -74,6 +76,7 @@ impl TryFrom<GeometryFields> for GridGeometry {
     }
 }
 
+#[cfg(feature = "serde")]
 impl From<GridGeometry> for GeometryFields {
     fn from(g: GridGeometry) -> Self {
         Self { width: g.width, height: g.height, resolution: g.resolution, origin: g.origin }
@@ -226,20 +229,23 @@ impl GridGeometry {
 /// A grid of values of type `T` over a [`GridGeometry`], stored row by row from the bottom.
 ///
 /// Invariant: `data.len() == geometry.len()`; deserialising checks it (as [`Grid::from_vec`] does).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "GridFields<T>", bound(deserialize = "T: Deserialize<'de>"))]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(try_from = "GridFields<T>", bound(deserialize = "T: serde::Deserialize<'de>")))]
 pub struct Grid<T> {
     geometry: GridGeometry,
     data: Vec<T>,
 }
 
 /// The serialised form of a [`Grid`], checked on the way in.
-#[derive(Deserialize)]
+#[cfg(feature = "serde")]
+#[derive(serde::Deserialize)]
 struct GridFields<T> {
     geometry: GridGeometry,
     data: Vec<T>,
 }
 
+#[cfg(feature = "serde")]
 impl<T> TryFrom<GridFields<T>> for Grid<T> {
     type Error = GridError;
     fn try_from(f: GridFields<T>) -> Result<Self, GridError> {
@@ -362,7 +368,8 @@ impl<T> std::ops::IndexMut<(usize, usize)> for Grid<T> {
 }
 
 /// The state of one occupancy-grid cell.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(u8)]
 pub enum Occupancy {
     /// Known to be free space.

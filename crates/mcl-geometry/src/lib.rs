@@ -2,14 +2,16 @@
 //! casting through grid cells and against vector worlds, the Euclidean distance transform, precomputed range tables
 //! and map fingerprints.
 //!
-//! - [`pose`]: [`Pose2`] (compose, inverse, `between`), [`Point2`], [`wrap_angle`] into (−π, π].
+//! - [`pose`]: [`Pose2`] (compose, inverse, `between`), [`Point2`], [`wrap_angle`] into (−π, π]; [`PoseBox`], an
+//!   axis-aligned box of poses.
 //! - [`grid`]: [`GridGeometry`] (resolution, origin with yaw), [`Grid<T>`], [`OccupancyGrid`].
 //! - [`raycast`]: exact Amanatides–Woo cell traversal: [`OccupancyGrid::cast_ray`], the precomputed [`BlockMask`]
 //!   for hot loops and [`RayFan`] for fixed beam sets; the expected range g(x, α) of the beam model (article §2.2).
 //! - [`range_table`]: [`RangeTable`], the ranges of every free cell and heading bin cast once (article §6.4).
 //! - [`edt`]: [`distance_transform`], exact and linear-time (Felzenszwalb & Huttenlocher 2012), for the likelihood
 //!   field model (Probabilistic Robotics §6.4).
-//! - [`vector`]: [`VectorWorld`] of segments and solid polygons, ray cast through parry2d and rasterised into grids.
+//! - `vector` (cargo feature `vector`, off by default): `VectorWorld` of segments and solid polygons, ray cast
+//!   through parry2d and rasterised into grids.
 //! - [`fingerprint`]: FNV-1a 64 fingerprints of grids, so data derived from a map can refuse a different map.
 //!
 //! ```
@@ -49,16 +51,20 @@ pub mod fastmath;
 pub mod fingerprint;
 pub mod grid;
 pub mod pose;
+pub mod pose_box;
 pub mod range_table;
 pub mod raycast;
+#[cfg(feature = "vector")]
 pub mod vector;
 
 pub use edt::{DistanceTransformConfig, distance_transform, distance_transform_with};
 pub use fingerprint::Fnv1a64;
 pub use grid::{Grid, GridError, GridGeometry, Occupancy, OccupancyGrid};
 pub use pose::{Point2, Pose2, angle_diff, wrap_angle};
+pub use pose_box::PoseBox;
 pub use range_table::{RangeTable, RangeTableConfig, RangeTableError};
 pub use raycast::{BlockMask, RayCastConfig, RayFan};
+#[cfg(feature = "vector")]
 pub use vector::{VectorWorld, VectorWorldBuilder, VectorWorldError};
 
 /// The README's examples, compiled and run as doc tests so they stay true.

@@ -1,6 +1,5 @@
 //! Rigid motions of the plane, SE(2): poses, points and angle arithmetic.
 
-use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
 
 /// Wraps an angle into the half-open interval (−π, π].
@@ -25,7 +24,8 @@ pub fn angle_diff(a: f64, b: f64) -> f64 {
 }
 
 /// A point (or free vector) in the plane, in metres.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Point2 {
     /// x coordinate in metres.
     pub x: f64,
@@ -66,7 +66,8 @@ impl Point2 {
 /// A pose `a` read as a transform maps points given in its own frame into the frame it is expressed in:
 /// `a.transform_point(p_in_a)` is the same point in the parent frame. Composition follows that reading:
 /// `map_from_robot.compose(&robot_from_sensor)` is `map_from_sensor`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Pose2 {
     /// x position in metres.
     pub x: f64,

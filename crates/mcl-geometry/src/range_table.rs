@@ -20,7 +20,6 @@ use crate::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use crate::pose::Point2;
 use crate::raycast::{BlockMask, RayCastConfig};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 use thiserror::Error;
 
@@ -30,7 +29,8 @@ const CODE_MAX: u16 = u16::MAX;
 const NO_ROW: u32 = u32::MAX;
 
 /// What to precompute.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RangeTableConfig {
     /// Number of heading bins over the full circle (for example 360 for 1° bins). Must be at least 1.
     pub angle_bins: usize,
@@ -82,8 +82,9 @@ pub enum RangeTableError {
 /// order, bin by bin, and every cell's row index is below `n_rows` or marks it as having none. Deserialising checks
 /// the invariant and the configuration (a saved table cannot be inconsistent); check [`RangeTable::is_for_map`]
 /// against the map in use.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "RangeTableFields", into = "RangeTableFields")]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(try_from = "RangeTableFields", into = "RangeTableFields"))]
 pub struct RangeTable {
     geometry: GridGeometry,
     config: RangeTableConfig,
@@ -98,7 +99,8 @@ pub struct RangeTable {
 }
 
 /// The serialised form of a [`RangeTable`]: the derived constants are recomputed on the way in.
-#[derive(Serialize, Deserialize)]
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
 struct RangeTableFields {
     geometry: GridGeometry,
     config: RangeTableConfig,
@@ -107,6 +109,7 @@ struct RangeTableFields {
     ranges: Vec<u16>,
 }
 
+#[cfg(feature = "serde")]
 impl From<RangeTable> for RangeTableFields {
     fn from(t: RangeTable) -> Self {
         Self {
@@ -119,6 +122,7 @@ impl From<RangeTable> for RangeTableFields {
     }
 }
 
+#[cfg(feature = "serde")]
 impl TryFrom<RangeTableFields> for RangeTable {
     type Error = RangeTableError;
     fn try_from(f: RangeTableFields) -> Result<Self, RangeTableError> {

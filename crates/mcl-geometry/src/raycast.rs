@@ -20,13 +20,13 @@
 
 use crate::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use crate::pose::{Point2, Pose2};
-use serde::{Deserialize, Serialize};
 
 /// Which cells stop a ray.
 ///
 /// Occupied cells always block. The defaults follow nav2_amcl's `map_calc_range`: unknown cells stop the ray, and a
 /// ray that leaves the grid returns the maximum range.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RayCastConfig {
     /// Whether unknown cells block rays (default `true`, as nav2_amcl's `map_calc_range`).
     pub unknown_blocks: bool,
@@ -377,8 +377,9 @@ impl BlockMask {
 /// A fixed set of ray headings relative to a sensor (for example the beams of a laser scan), with their cosines and
 /// sines precomputed so that casting a fan from a pose needs one `sin_cos` per pose instead of one per ray.
 /// Serialised as its list of angles.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(from = "Vec<f64>", into = "Vec<f64>")]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(from = "Vec<f64>", into = "Vec<f64>"))]
 pub struct RayFan {
     angles: Vec<f64>,
     cos: Vec<f64>,
@@ -435,6 +436,7 @@ impl From<RayFan> for Vec<f64> {
 
 /// Marks every cell of a `width × height` grid that the segment from `a` to `b` (grid coordinates, cells) passes
 /// through, in traversal order, by calling `mark(ix, iy)`; parts outside the grid are skipped.
+#[cfg(feature = "vector")]
 pub(crate) fn for_each_cell_on_segment(
     width: usize,
     height: usize,

@@ -4,11 +4,8 @@
 
 use mcl_geometry::{
     DistanceTransformConfig, Grid, GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2, RangeTable, RangeTableConfig,
-    RayCastConfig, VectorWorld, angle_diff, distance_transform_with,
+    RayCastConfig, angle_diff, distance_transform_with,
 };
-use parry2d_f64::math::Vector;
-use parry2d_f64::query::{Ray, RayCast};
-use parry2d_f64::shape::Capsule;
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI, SQRT_2};
@@ -284,91 +281,101 @@ proptest! {
 // ---------------------------------------------------------------------------------------------------------------
 // Vector worlds against their rasterisation
 
-const WORLD_SIZE: f64 = 4.0;
+/// Needs the `vector` feature (enabled for the tests by the dev-dependency on this crate).
+#[cfg(feature = "vector")]
+mod vector_worlds {
+    use super::*;
+    use mcl_geometry::VectorWorld;
+    use parry2d_f64::math::Vector;
+    use parry2d_f64::query::{Ray, RayCast};
+    use parry2d_f64::shape::Capsule;
 
-fn world_point() -> impl Strategy<Value = Point2> {
-    (0.0..WORLD_SIZE, 0.0..WORLD_SIZE).prop_map(|(x, y)| Point2::new(x, y))
-}
+    const WORLD_SIZE: f64 = 4.0;
 
-fn vector_world() -> impl Strategy<Value = Option<VectorWorld>> {
-    let segments = prop::collection::vec((world_point(), world_point()), 1..6);
-    let triangles = prop::collection::vec((world_point(), world_point(), world_point()), 0..3);
-    let rects = prop::collection::vec((world_point(), world_point()), 0..3);
-    (segments, triangles, rects).prop_map(|(segments, triangles, rects)| {
-        let mut b = VectorWorld::builder();
-        for (p, q) in segments {
-            b = b.segment(p, q);
-        }
-        for (p, q, r) in triangles {
-            b = b.polygon([p, q, r]);
-        }
-        for (p, q) in rects {
-            b = b.rectangle(p, q);
-        }
-        b.build().ok()
-    })
-}
-
-/// A grid of resolution `res` and yaw `yaw` covering the disc around the world square with a margin.
-fn covering_geometry(res: f64, yaw: f64) -> GridGeometry {
-    let side_m = WORLD_SIZE * SQRT_2 + 4.0 * res;
-    let n = (side_m / res).ceil() as usize;
-    let half = n as f64 * res / 2.0;
-    let centre = Point2::new(WORLD_SIZE / 2.0, WORLD_SIZE / 2.0);
-    let (s, c) = yaw.sin_cos();
-    let origin = Point2::new(centre.x - (c * half - s * half), centre.y - (s * half + c * half));
-    GridGeometry::new(n, n, res, Pose2::new(origin.x, origin.y, yaw)).expect("valid geometry")
-}
-
-/// The first distance along the ray at which it comes within `radius` of a segment or polygon edge (a capsule cast);
-/// `max_range` if never.
-fn thick_ray_hit(world: &VectorWorld, origin: Point2, angle: f64, radius: f64, max_range: f64) -> f64 {
-    let (s, c) = angle.sin_cos();
-    let ray = Ray::new(Vector::new(origin.x, origin.y), Vector::new(c, s));
-    let mut edges: Vec<(Point2, Point2)> = world.segments().to_vec();
-    for poly in world.polygons() {
-        edges.extend((0..poly.len()).map(|i| (poly[i], poly[(i + 1) % poly.len()])));
+    fn world_point() -> impl Strategy<Value = Point2> {
+        (0.0..WORLD_SIZE, 0.0..WORLD_SIZE).prop_map(|(x, y)| Point2::new(x, y))
     }
-    edges
-        .iter()
-        .filter_map(|&(a, b)| {
-            Capsule::new(Vector::new(a.x, a.y), Vector::new(b.x, b.y), radius).cast_local_ray(&ray, max_range, true)
-        })
-        .fold(max_range, f64::min)
-}
 
-proptest! {
-    #![proptest_config(config(128))]
-
-    /// Rule, for rays from origins in free cells (diag = one cell diagonal): the grid ray stops no later than the
-    /// vector ray (every cell the geometry passes through is occupied), and no earlier than the first point where the
-    /// ray comes within one diagonal of the geometry (a blocking cell contains geometry). So when the geometry comes
-    /// within a diagonal of the ray only near its hit (not a grazed corner, not a wall seen at a shallow angle or
-    /// running alongside the ray: `vector − thick ≤ 2·diag`), grid and vector ranges agree within 2·diag.
-    /// Origins in occupied cells lie within a diagonal of the geometry.
-    #[test]
-    fn vector_casts_agree_with_rasterised_grid(world in vector_world(), res in 0.05f64..0.25, yaw in angle(),
-                                               rays in prop::collection::vec((world_point(), angle()), 16)) {
-        let Some(world) = world else { return Ok(()) };
-        let geo = covering_geometry(res, yaw);
-        let grid = world.rasterise(geo);
-        let cfg = RayCastConfig::default();
-        let diag = res * SQRT_2;
-        let max_range = 2.0 * WORLD_SIZE;
-        let eps = 1e-7;
-        for &(origin, angle) in &rays {
-            if !grid.is_free_at(origin) {
-                let d = world.distance_to_point(origin).unwrap_or(f64::INFINITY);
-                prop_assert!(d <= diag + eps, "origin {origin:?} in an occupied cell {d} m from the geometry");
-                continue;
+    fn vector_world() -> impl Strategy<Value = Option<VectorWorld>> {
+        let segments = prop::collection::vec((world_point(), world_point()), 1..6);
+        let triangles = prop::collection::vec((world_point(), world_point(), world_point()), 0..3);
+        let rects = prop::collection::vec((world_point(), world_point()), 0..3);
+        (segments, triangles, rects).prop_map(|(segments, triangles, rects)| {
+            let mut b = VectorWorld::builder();
+            for (p, q) in segments {
+                b = b.segment(p, q);
             }
-            let vector = world.cast_ray(origin, angle, max_range).unwrap_or(max_range);
-            let on_grid = grid.cast_ray(origin, angle, max_range, &cfg);
-            let thick = thick_ray_hit(&world, origin, angle, diag + eps, max_range);
-            prop_assert!(on_grid <= vector + eps, "{origin:?} at {angle}: grid {on_grid} beyond vector {vector}");
-            prop_assert!(on_grid >= thick - eps, "{origin:?} at {angle}: grid {on_grid} before thick ray {thick}");
-            if vector - thick <= 2.0 * diag {
-                prop_assert!((on_grid - vector).abs() <= 2.0 * diag + eps);
+            for (p, q, r) in triangles {
+                b = b.polygon([p, q, r]);
+            }
+            for (p, q) in rects {
+                b = b.rectangle(p, q);
+            }
+            b.build().ok()
+        })
+    }
+
+    /// A grid of resolution `res` and yaw `yaw` covering the disc around the world square with a margin.
+    fn covering_geometry(res: f64, yaw: f64) -> GridGeometry {
+        let side_m = WORLD_SIZE * SQRT_2 + 4.0 * res;
+        let n = (side_m / res).ceil() as usize;
+        let half = n as f64 * res / 2.0;
+        let centre = Point2::new(WORLD_SIZE / 2.0, WORLD_SIZE / 2.0);
+        let (s, c) = yaw.sin_cos();
+        let origin = Point2::new(centre.x - (c * half - s * half), centre.y - (s * half + c * half));
+        GridGeometry::new(n, n, res, Pose2::new(origin.x, origin.y, yaw)).expect("valid geometry")
+    }
+
+    /// The first distance along the ray at which it comes within `radius` of a segment or polygon edge (a capsule cast);
+    /// `max_range` if never.
+    fn thick_ray_hit(world: &VectorWorld, origin: Point2, angle: f64, radius: f64, max_range: f64) -> f64 {
+        let (s, c) = angle.sin_cos();
+        let ray = Ray::new(Vector::new(origin.x, origin.y), Vector::new(c, s));
+        let mut edges: Vec<(Point2, Point2)> = world.segments().to_vec();
+        for poly in world.polygons() {
+            edges.extend((0..poly.len()).map(|i| (poly[i], poly[(i + 1) % poly.len()])));
+        }
+        edges
+            .iter()
+            .filter_map(|&(a, b)| {
+                Capsule::new(Vector::new(a.x, a.y), Vector::new(b.x, b.y), radius).cast_local_ray(&ray, max_range, true)
+            })
+            .fold(max_range, f64::min)
+    }
+
+    proptest! {
+        #![proptest_config(config(128))]
+
+        /// Rule, for rays from origins in free cells (diag = one cell diagonal): the grid ray stops no later than the
+        /// vector ray (every cell the geometry passes through is occupied), and no earlier than the first point where the
+        /// ray comes within one diagonal of the geometry (a blocking cell contains geometry). So when the geometry comes
+        /// within a diagonal of the ray only near its hit (not a grazed corner, not a wall seen at a shallow angle or
+        /// running alongside the ray: `vector − thick ≤ 2·diag`), grid and vector ranges agree within 2·diag.
+        /// Origins in occupied cells lie within a diagonal of the geometry.
+        #[test]
+        fn vector_casts_agree_with_rasterised_grid(world in vector_world(), res in 0.05f64..0.25, yaw in angle(),
+                                                   rays in prop::collection::vec((world_point(), angle()), 16)) {
+            let Some(world) = world else { return Ok(()) };
+            let geo = covering_geometry(res, yaw);
+            let grid = world.rasterise(geo);
+            let cfg = RayCastConfig::default();
+            let diag = res * SQRT_2;
+            let max_range = 2.0 * WORLD_SIZE;
+            let eps = 1e-7;
+            for &(origin, angle) in &rays {
+                if !grid.is_free_at(origin) {
+                    let d = world.distance_to_point(origin).unwrap_or(f64::INFINITY);
+                    prop_assert!(d <= diag + eps, "origin {origin:?} in an occupied cell {d} m from the geometry");
+                    continue;
+                }
+                let vector = world.cast_ray(origin, angle, max_range).unwrap_or(max_range);
+                let on_grid = grid.cast_ray(origin, angle, max_range, &cfg);
+                let thick = thick_ray_hit(&world, origin, angle, diag + eps, max_range);
+                prop_assert!(on_grid <= vector + eps, "{origin:?} at {angle}: grid {on_grid} beyond vector {vector}");
+                prop_assert!(on_grid >= thick - eps, "{origin:?} at {angle}: grid {on_grid} before thick ray {thick}");
+                if vector - thick <= 2.0 * diag {
+                    prop_assert!((on_grid - vector).abs() <= 2.0 * diag + eps);
+                }
             }
         }
     }

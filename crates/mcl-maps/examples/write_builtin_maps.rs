@@ -12,7 +12,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::create_dir_all(&dir)?;
     for file in mcl_maps::builtin::builtin_files()? {
         let path = dir.join(&file.name);
-        mcl_maps::write_atomic(&path, &file.bytes)?;
+        mcl_maps::atomic_write(&path, &file.bytes)?;
         println!("wrote {} ({} bytes)", path.display(), file.bytes.len());
     }
     Ok(())

@@ -37,7 +37,7 @@ pub use ascii::{load_ascii_map, parse_ascii_map, write_ascii_map};
 pub use builtin::{museum, museum_ceiling, office, office_symmetric_pose};
 pub use cmu::{CmuMap, CmuMapMeta, CmuThresholds, load_cmu_map, parse_cmu_map, parse_cmu_map_with};
 pub use error::MapError;
-pub use io::write_atomic;
+pub use io::atomic_write;
 pub use mosaic::{MosaicMeta, encode_mosaic, load_mosaic, parse_mosaic_yaml, save_mosaic};
 pub use raster::{Raster, decode_image, decode_png, parse_pgm};
 pub use ros::{

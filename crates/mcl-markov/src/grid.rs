@@ -39,8 +39,8 @@
 use crate::kernel::{KernelError, MotionKernel};
 use crate::layout::{BYTES_PER_CELL, CellLayout, LayoutError, Region};
 use crate::params::{MarkovConfig, SelectiveUpdate};
-use mcl_density_tree::PoseBox;
-use mcl_filter::{CHUNK, MotionModel, Poses, SensorModel, log_sum_exp};
+use mcl_filter::{CHUNK, MotionDensity, Poses, SensorModel, log_sum_exp};
+use mcl_geometry::PoseBox;
 use mcl_geometry::{OccupancyGrid, Pose2, wrap_angle};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -530,7 +530,7 @@ impl MarkovGrid {
     }
 
     /// Prediction: convolves the belief with the motion kernel of `action` (module documentation).
-    pub fn predict<M: MotionModel>(&mut self, motion: &M, action: &M::Action) -> Result<PredictReport, StepError> {
+    pub fn predict<M: MotionDensity>(&mut self, motion: &M, action: &M::Action) -> Result<PredictReport, StepError> {
         let start = Instant::now();
         self.kernel.build(motion, action, &self.layout, self.config.kernel())?;
         let kernel_us = start.elapsed().as_secs_f64() * 1e6;
@@ -703,7 +703,7 @@ impl MarkovGrid {
 
     /// One step of grid Markov localisation: [`MarkovGrid::predict`] with `action`, then [`MarkovGrid::correct`]
     /// with `reading`.
-    pub fn step<M: MotionModel, S: SensorModel>(
+    pub fn step<M: MotionDensity, S: SensorModel>(
         &mut self,
         motion: &M,
         sensor: &S,

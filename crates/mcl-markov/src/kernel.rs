@@ -38,7 +38,7 @@
 
 use crate::layout::{CellLayout, HeadingBins};
 use crate::params::KernelParams;
-use mcl_filter::{MotionModel, PosesMut, seeded};
+use mcl_filter::{MotionDensity, PosesMut, seeded};
 use mcl_geometry::{GridGeometry, Point2, Pose2, wrap_angle};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -130,7 +130,7 @@ impl MotionKernel {
     }
 
     /// Builds the kernel of `action` for every source heading bin of `layout`, in parallel over bins.
-    pub(crate) fn build<M: MotionModel>(
+    pub(crate) fn build<M: MotionDensity>(
         &mut self,
         motion: &M,
         action: &M::Action,
@@ -223,7 +223,7 @@ impl MotionKernel {
 }
 
 impl BinKernel {
-    fn build<M: MotionModel>(
+    fn build<M: MotionDensity>(
         &mut self,
         bin: usize,
         motion: &M,

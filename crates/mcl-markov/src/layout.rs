@@ -11,7 +11,7 @@
 //! cell containing its centre is [`Occupancy::Free`](mcl_geometry::Occupancy::Free); for a plain box, always.
 //! Non-free cells hold zero and are skipped by every update.
 
-use mcl_density_tree::PoseBox;
+use mcl_geometry::PoseBox;
 use mcl_geometry::{GridGeometry, OccupancyGrid, Point2, Pose2, wrap_angle};
 use std::f64::consts::{PI, TAU};
 use thiserror::Error;

@@ -6,7 +6,8 @@
 //! The belief is a probability per cell of a regular grid: spatial cells of a given resolution over a region (a
 //! box of poses or an occupancy grid's extent, restricted to its free cells) times heading bins of a given angular
 //! resolution. It is updated by the Bayes filter of the article's §2.1 with the **same motion and sensor models as
-//! MCL**, through the [`mcl_filter::MotionModel`] and [`mcl_filter::SensorModel`] traits:
+//! MCL**, through the [`mcl_filter::MotionDensity`] (a motion model with its closed-form density) and
+//! [`mcl_filter::SensorModel`] traits:
 //!
 //! - prediction convolves the belief with the motion model, discretised per action into a kernel over cell
 //!   offsets for each heading bin ([`kernel`]);

@@ -4,9 +4,9 @@
 mod common;
 
 use common::*;
-use mcl_density_tree::PoseBox;
 use mcl_filter::toy::{ToyMotion, ToySensor};
 use mcl_filter::{SensorModel, seeded};
+use mcl_geometry::PoseBox;
 use mcl_geometry::{Point2, Pose2};
 use mcl_markov::{KernelParams, MarkovGrid, MarkovParams, Region};
 use mcl_motion::{Odometry, OdometryParams};

@@ -4,9 +4,9 @@
 mod common;
 
 use common::*;
-use mcl_density_tree::PoseBox;
 use mcl_filter::seeded;
 use mcl_filter::toy::ToyMotion;
+use mcl_geometry::PoseBox;
 use mcl_geometry::{Point2, Pose2, angle_diff};
 use mcl_markov::{InitError, KernelError, LayoutError, MarkovGrid, MarkovParams, Region, SelectiveUpdate, StepError};
 use mcl_motion::{Odometry, OdometryParams};

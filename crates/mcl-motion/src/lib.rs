@@ -63,7 +63,7 @@
 //! # Example
 //!
 //! ```
-//! use mcl_filter::{MotionModel, ParticleSet, seeded};
+//! use mcl_filter::{BackwardMotion, MotionDensity, MotionModel, ParticleSet, seeded};
 //! use mcl_geometry::Pose2;
 //! use mcl_motion::{Odometry, OdometryParams};
 //!

@@ -1,10 +1,10 @@
-//! The odometry model conditioned on one reading, and its [`MotionModel`] implementation.
+//! The odometry model conditioned on one reading, and its [`MotionModel`], [`MotionDensity`] and [`BackwardMotion`] implementations.
 
 use crate::action::Odometry;
 use crate::differential::DifferentialMotion;
 use crate::omni::OmniMotion;
 use crate::params::{Drive, OdometryModel};
-use mcl_filter::{MotionModel, Poses, PosesMut, Rng};
+use mcl_filter::{BackwardMotion, MotionDensity, MotionModel, Poses, PosesMut, Rng};
 use mcl_geometry::Pose2;
 
 /// One odometry reading conditioned for a given drive: the decomposition of the motion and the Gaussians of its
@@ -30,7 +30,7 @@ impl OdometryModel {
     }
 
     /// Replaces every pose `x′` in `poses` by a predecessor `x ~ p(x′ | x, a) / π(x′ | a)`, the batched form of
-    /// [`MotionModel::sample_backward`] (the article's eq. 22; `π(x′ | a) = 1`, see the crate documentation).
+    /// [`BackwardMotion::sample_backward`] (the article's eq. 22; `π(x′ | a) = 1`, see the crate documentation).
     pub fn sample_backward_poses(&self, action: &Odometry, poses: PosesMut<'_>, rng: &mut Rng) {
         self.prepare(action).sample_backward_poses(poses, rng);
     }
@@ -87,12 +87,16 @@ impl MotionModel for OdometryModel {
     fn sample(&self, action: &Odometry, poses: PosesMut<'_>, rng: &mut Rng) {
         self.prepare(action).sample_poses(poses, rng);
     }
+}
 
+impl MotionDensity for OdometryModel {
     /// `ln p(x′ | x, a)` in closed form (dual approach 1, the article's eq. 18).
     fn log_density(&self, to: &Pose2, from: &Pose2, action: &Odometry) -> f64 {
         self.prepare(action).log_density(to, from)
     }
+}
 
+impl BackwardMotion for OdometryModel {
     /// `x ~ p(x′ | x, a) / π(x′ | a)` (dual approach 3, the article's eqs. 22–23), exact with `π(x′ | a) = 1`.
     fn sample_backward(&self, to: &Pose2, action: &Odometry, rng: &mut Rng) -> Pose2 {
         self.prepare(action).sample_backward(to, rng)

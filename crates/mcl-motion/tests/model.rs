@@ -3,7 +3,7 @@
 mod common;
 
 use common::{forward, model};
-use mcl_filter::{MotionModel, seeded};
+use mcl_filter::{BackwardMotion, MotionDensity, seeded};
 use mcl_geometry::Pose2;
 use mcl_motion::{Drive, Odometry, OdometryParams, ParamsError, PreparedOdometry};
 use proptest::prelude::*;

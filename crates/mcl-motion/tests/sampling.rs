@@ -4,7 +4,7 @@
 mod common;
 
 use common::{assert_gaussian_moments, forward, ks_critical, ks_statistic, mean_var, model};
-use mcl_filter::{MotionModel, ParticleSet, seeded};
+use mcl_filter::{BackwardMotion, MotionModel, ParticleSet, seeded};
 use mcl_geometry::{Pose2, wrap_angle};
 use mcl_motion::{Drive, Odometry, OdometryParams, PreparedOdometry};
 use std::f64::consts::PI;

@@ -573,11 +573,6 @@ impl<F: ScanFeatures, P: PoseSampler + SamplerFile> LearnedDual<F, P> {
         Ok(mcl_density_tree::save(writer, &self.sampler, self.fingerprints(map))?)
     }
 
-    /// Writes the sampler file atomically (a temporary file renamed over `path`).
-    pub fn save_to_path(&self, path: &Path, map: &OccupancyGrid) -> Result<(), LearnedDualError> {
-        Ok(mcl_density_tree::save_to_path(path, &self.sampler, self.fingerprints(map))?)
-    }
-
     /// Reads a sampler saved by [`LearnedDual::save`]; a file written for another map, another feature map or
     /// other sensor parameters is refused with [`PersistError::FingerprintMismatch`].
     pub fn load<R: Read>(

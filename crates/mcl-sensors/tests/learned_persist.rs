@@ -102,7 +102,9 @@ fn pool_samplers_round_trip_through_files() {
     let dir = std::env::temp_dir().join(format!("mcl-sensors-persist-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("office.tree");
-    dual.save_to_path(&path, &map).unwrap();
+    let mut bytes = Vec::new();
+    dual.save(&mut bytes, &map).unwrap();
+    std::fs::write(&path, bytes).unwrap();
     let loaded: LearnedDual<ArticleFeatures, PoolSampler> =
         LearnedDual::load_from_path(&path, ArticleFeatures, laser.fingerprint(), &map).unwrap();
     let free = free_space_of(&map).unwrap();

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{SimpleLaser, build_grid, near, uniform_near_fraction};
-use mcl_density_tree::PoseSampler;
+use mcl_density_tree::{PoseSampler, sample_in_box};
 use mcl_filter::{DualSampler, Poses, SensorModel, seeded};
 use mcl_geometry::{BlockMask, Pose2, RayCastConfig};
 use mcl_sensors::learned::{pose_bounds, uniform_free_pose};
@@ -173,7 +173,7 @@ fn learned_dual_declines_unusable_scans_and_its_density_integrates_to_one() {
     let n = 200_000;
     let values: Vec<f64> = (0..n)
         .map(|_| {
-            let b = bounds.sample_uniform(&mut rng);
+            let b = sample_in_box(&bounds, &mut rng);
             dual.log_density(&p, &Pose2::new(b[0], b[1], b[2])).unwrap().exp() * bounds.volume()
         })
         .collect();

@@ -6,11 +6,11 @@
 
 mod range_common;
 
-use mcl_density_tree::PoseBox;
 use mcl_filter::toy::ToyMotion;
 use mcl_filter::{
     Algorithm, ClusterConfig, Estimator, FilterParams, ParticleFilter, SensorModel, StepContext, StepReport,
 };
+use mcl_geometry::PoseBox;
 use mcl_geometry::{Grid, GridGeometry, Occupancy, OccupancyGrid, Pose2};
 use mcl_sensors::{BeamModel, BeamModelParams, FreeSpaceUniform, LikelihoodFieldParams, RangeScan, ScanGeometry};
 use range_common::*;

@@ -14,29 +14,9 @@ use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, BufRead, BufReader, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, synced, then renamed over `path`.
-/// The temporary name is unique per call (process id and a counter), so threads writing the same file concurrently
-/// never write into one temporary file: the last rename wins, and every version seen under `path` is whole.
-pub fn atomic_write(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    static NEXT: AtomicU64 = AtomicU64::new(0);
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    fs::create_dir_all(dir)?;
-    let name = path.file_name().ok_or_else(|| io::Error::other(format!("{} has no file name", path.display())))?;
-    let k = NEXT.fetch_add(1, Ordering::Relaxed);
-    let tmp = dir.join(format!(".{}.tmp-{}-{k}", name.to_string_lossy(), std::process::id()));
-    let result = (|| {
-        let mut f = File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
-}
+/// The workspace's atomic file write (a temporary file in the same folder, synced, then renamed over the target).
+pub use mcl_maps::atomic_write;
 
 /// One completed run of one experiment point.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -236,35 +216,6 @@ mod tests {
         assert_eq!(table["p"].len(), 3);
     }
 
-    /// Regression: the temporary name was the process id alone, so two threads writing one file shared a temporary
-    /// file, and a rename could publish the other thread's half-written bytes.
-    #[test]
-    fn concurrent_writers_of_one_file_never_publish_a_mixture() {
-        let dir = temp_dir("concurrent");
-        let p = dir.join("x.csv");
-        let contents: Vec<Vec<u8>> = (0..4u8).map(|k| vec![b'a' + k; 200_000 + k as usize]).collect();
-        atomic_write(&p, &contents[0]).unwrap();
-        std::thread::scope(|s| {
-            for c in &contents {
-                let p = &p;
-                s.spawn(move || {
-                    for _ in 0..20 {
-                        atomic_write(p, c).unwrap();
-                    }
-                });
-            }
-            s.spawn(|| {
-                for _ in 0..200 {
-                    let seen = fs::read(&p).unwrap();
-                    assert!(contents.contains(&seen), "a reader saw {} bytes that no writer wrote whole", seen.len());
-                }
-            });
-        });
-        assert!(contents.contains(&fs::read(&p).unwrap()));
-        let leftovers = fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).count();
-        assert_eq!(leftovers, 1, "no temporary file is left behind");
-    }
-
     #[test]
     fn non_finite_values_survive_the_journal() {
         let dir = temp_dir("nonfinite");
@@ -324,16 +275,5 @@ mod tests {
         drop((a, b));
         let (_, table) = Journal::open(&dir, "c").unwrap();
         assert_eq!(table["p"].keys().copied().collect::<Vec<_>>(), vec![0, 1]);
-    }
-
-    #[test]
-    fn atomic_write_replaces_whole_files() {
-        let dir = temp_dir("atomic");
-        let p = dir.join("x.csv");
-        atomic_write(&p, b"one").unwrap();
-        atomic_write(&p, b"two").unwrap();
-        assert_eq!(fs::read(&p).unwrap(), b"two");
-        let leftovers: Vec<_> = fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).collect();
-        assert_eq!(leftovers.len(), 1, "no temporary file is left behind");
     }
 }

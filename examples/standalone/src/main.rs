@@ -1,11 +1,12 @@
 //! A robot on a straight rail, localised by MCL from a range sensor to a wall at x = 10 m, using only the
-//! `mcl-filter` crate: the motion and sensor models implement its traits here, as a user's own models would.
+//! `mcl-filter` crate: the motion and sensor models implement its traits here, as a user's own models would. Regular
+//! MCL needs nothing from a motion model but forward sampling.
 
+use mcl_filter::rand::RngExt;
 use mcl_filter::{
-    Algorithm, FilterParams, MotionModel, ParticleFilter, Pose2, PoseBox, Poses, PosesMut, Rng, SensorModel,
-    StepContext, UniformBox, mean_and_covariance, seeded,
+    Algorithm, FilterParams, MotionModel, ParticleFilter, PoseBox, Poses, PosesMut, Rng, SensorModel, StepContext,
+    UniformBox, mean_and_covariance, seeded,
 };
-use rand::RngExt;
 
 /// Drives `distance` metres along x with 5% noise.
 struct Rail;
@@ -17,16 +18,6 @@ impl MotionModel for Rail {
         for x in poses.x.iter_mut() {
             *x += distance + 0.05 * distance.abs() * gaussian(rng);
         }
-    }
-
-    fn log_density(&self, to: &Pose2, from: &Pose2, distance: &f64) -> f64 {
-        let s = (0.05 * distance.abs()).max(1e-6);
-        let e = (to.x - from.x - distance) / s;
-        -0.5 * e * e - s.ln() - 0.5 * std::f64::consts::TAU.ln()
-    }
-
-    fn sample_backward(&self, to: &Pose2, distance: &f64, rng: &mut Rng) -> Pose2 {
-        Pose2 { x: to.x - distance - 0.05 * distance.abs() * gaussian(rng), ..*to }
     }
 }
 

@@ -98,8 +98,9 @@ use crate::pipeline::{self, Workspace, for_each_chunk};
 use crate::proposal::{GaussianProposal, ProposalError};
 use crate::resample::{cumulative_in_place, draw_from_cumulative, resample_in_place_with, should_resample};
 use crate::rng::{CHUNK, Rng, seeded};
-use mcl_density_tree::{BeliefTree, PoseBox};
+use mcl_density_tree::BeliefTree;
 use mcl_geometry::Pose2;
+use mcl_geometry::PoseBox;
 use rand::RngExt;
 use rand_distr::{Binomial, Distribution};
 use rayon::prelude::*;
@@ -529,6 +530,11 @@ impl ParticleFilter {
         if needs_dual && ctx.dual.is_none() {
             return Err(StepError::MissingDualSampler(self.config.algorithm().name()));
         }
+        match self.config.dual_approach() {
+            Some(DualApproach::One) if ctx.motion_density.is_none() => return Err(StepError::MissingDualMotion(1)),
+            Some(DualApproach::Three) if ctx.backward_motion.is_none() => return Err(StepError::MissingDualMotion(3)),
+            _ => {}
+        }
         let dual = if needs_dual { ctx.dual.and_then(|d| d.prepare(reading).map(|p| (d, p))) } else { None };
         let weighting = match &dual {
             None => None,
@@ -730,7 +736,14 @@ impl ParticleFilter {
             };
             let (log_phi, log_1m_phi) = (phi.ln(), (1.0 - phi).ln());
             let tree = self.tree.as_ref();
-            let motion = ctx.motion;
+            // Approach 1 needs the motion model's density, approach 3 its backward sampler (checked when
+            // conditioning, before anything changed).
+            let (density, backward) = (ctx.motion_density, ctx.backward_motion);
+            match approach {
+                DualApproach::One if density.is_none() => return Err(StepError::MissingDualMotion(1)),
+                DualApproach::Three if backward.is_none() => return Err(StepError::MissingDualMotion(3)),
+                _ => {}
+            }
             let dual = *dual;
             let d = layout.dual.clone();
             let (x, y, th, w) = self.set.arrays_mut();
@@ -754,12 +767,14 @@ impl ParticleFilter {
                                 (*x, *y, *t) = (p.x, p.y, p.theta);
                             }
                             let [fx, fy, ft] = &mut from_buf;
-                            motion.sample_backward_batch(
-                                action,
-                                crate::particles::Poses::new(&to_buf[0][..n], &to_buf[1][..n], &to_buf[2][..n]),
-                                PosesMut::new(&mut fx[..n], &mut fy[..n], &mut ft[..n]),
-                                rng,
-                            );
+                            if let Some(backward) = backward {
+                                backward.sample_backward_batch(
+                                    action,
+                                    crate::particles::Poses::new(&to_buf[0][..n], &to_buf[1][..n], &to_buf[2][..n]),
+                                    PosesMut::new(&mut fx[..n], &mut fy[..n], &mut ft[..n]),
+                                    rng,
+                                );
+                            }
                         }
                         let to = if approach == DualApproach::Three {
                             Pose2 { x: to_buf[0][k], y: to_buf[1][k], theta: to_buf[2][k] }
@@ -767,7 +782,9 @@ impl ParticleFilter {
                             dual.sample(dprep, rng)
                         };
                         let prior = match approach {
-                            DualApproach::One => *w + motion.log_density(&to, &poses.get(i), action),
+                            DualApproach::One => {
+                                *w + density.map_or(f64::NEG_INFINITY, |m| m.log_density(&to, &poses.get(i), action))
+                            }
                             DualApproach::Two if weighting == UsedWeighting::Balance => {
                                 let b = tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&to));
                                 let q = dual.log_density(dprep, &to).unwrap_or(f64::NEG_INFINITY);

@@ -3,15 +3,15 @@
 
 use crate::resample::ResampleMethod;
 use mcl_density_tree::{BeliefTreeConfig, BeliefTreeError};
-use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 use std::time::Duration;
 use thiserror::Error;
 
 /// The filters of the article and its baselines, by the names used on the command line and in every CSV (SPEC §5).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum Algorithm {
     /// `mcl`: regular MCL (Table 1).
     #[default]
@@ -100,8 +100,9 @@ impl FromStr for Algorithm {
 }
 
 /// How dual samples get their importance factors (the article's §4.2).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum DualApproach {
     /// Approach 1 (eqs. 17–19): pair x′ ~ q̄ with x ~ Bel(x_{t−1}); weight p(x′ | x, a).
     One,
@@ -141,8 +142,9 @@ pub enum DualApproach {
 ///   `b_pred` approximates. Assumptions, checked when validating: Mixture-MCL with approach 2, and resampling at
 ///   every step (so the regular samples are draws from the predictive belief, whose density the tree estimates);
 ///   the sampler must know its density (checked at each step).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum DualWeighting {
     /// `PerSample` if the dual sampler knows its density, else `Constant { log_c }`.
     Auto {
@@ -168,8 +170,9 @@ impl Default for DualWeighting {
 
 /// Everything a user sets, with the names of ROS nav2_amcl where the concept is the same. Validate it into a
 /// [`FilterConfig`] with [`FilterParams::validate`]. Unknown keys are refused when deserialising.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct FilterParams {
     /// The algorithm (SPEC §5 names).
     pub algorithm: Algorithm,

@@ -1,7 +1,8 @@
 //! What one filter step reports: counts, effective sample sizes, the marginal-likelihood estimate, degeneracy and
 //! recovery, and timing. The step computes; the caller decides what to log, plot or assert.
 
-use mcl_density_tree::{BeliefTreeError, PoseBox};
+use mcl_density_tree::BeliefTreeError;
+use mcl_geometry::PoseBox;
 use thiserror::Error;
 
 /// The dual weighting a step actually used (after resolving [`crate::DualWeighting::Auto`]).
@@ -100,6 +101,12 @@ pub enum StepError {
     /// The algorithm needs a dual sampler and the context has none.
     #[error("algorithm `{0}` needs a dual sampler in the step context")]
     MissingDualSampler(&'static str),
+    /// The dual approach pairs dual samples with predecessors (approaches 1 and 3) and the context's motion model
+    /// came without its density and backward sampler ([`crate::StepContext::with_dual_sampler`]).
+    #[error(
+        "dual approach {0} needs the motion model's density and backward sampler: build the step context with          `with_dual` (the motion model must implement `DualMotion`)"
+    )]
+    MissingDualMotion(u8),
     /// `PerSample` dual weighting was requested but the dual sampler does not know its density.
     #[error("dual weighting `per-sample` needs a dual sampler that knows its density (log_density returned None)")]
     UnknownDualDensity,

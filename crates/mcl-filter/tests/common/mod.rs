@@ -3,13 +3,13 @@
 
 #![allow(dead_code)]
 
-use mcl_density_tree::PoseBox;
 use mcl_filter::toy::{ToyDual, ToyMotion, ToySensor};
 use mcl_filter::{
-    Algorithm, DualApproach, FilterParams, MotionModel, ParticleFilter, Poses, PosesMut, Rng, StepContext, UniformBox,
-    mean_and_covariance, seeded_for,
+    Algorithm, BackwardMotion, DualApproach, FilterParams, MotionDensity, MotionModel, ParticleFilter, Poses, PosesMut,
+    Rng, StepContext, UniformBox, mean_and_covariance, seeded_for,
 };
 use mcl_geometry::Pose2;
+use mcl_geometry::PoseBox;
 
 /// Process noise of the posterior tests: q = (0.3 m, 0.3 m, 0.1 rad).
 pub const Q: [f64; 3] = [0.3, 0.3, 0.1];
@@ -83,9 +83,15 @@ impl MotionModel for ForgetfulMotion {
     fn sample(&self, a: &[f64; 3], poses: PosesMut<'_>, rng: &mut Rng) {
         self.0.sample(a, poses, rng)
     }
+}
+
+impl MotionDensity for ForgetfulMotion {
     fn log_density(&self, _to: &Pose2, _from: &Pose2, _a: &[f64; 3]) -> f64 {
         0.0
     }
+}
+
+impl BackwardMotion for ForgetfulMotion {
     fn sample_backward(&self, to: &Pose2, a: &[f64; 3], rng: &mut Rng) -> Pose2 {
         self.0.sample_backward(to, a, rng)
     }
@@ -119,7 +125,7 @@ pub fn params(algorithm: Algorithm, approach: Option<DualApproach>, m: usize) ->
 }
 
 /// Runs `runs` independent runs of `steps` steps and compares every posterior with the Kalman filter's.
-pub fn compare<M: MotionModel<Action = [f64; 3]>>(
+pub fn compare<M: MotionDensity<Action = [f64; 3]> + BackwardMotion>(
     params: &FilterParams,
     motion: &M,
     toy: &Toy,

@@ -3,7 +3,7 @@
 
 #![allow(dead_code)]
 
-use mcl_filter::{MotionModel, Poses, Rng, SensorModel};
+use mcl_filter::{MotionDensity, Poses, Rng, SensorModel};
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2, wrap_angle};
 use mcl_markov::MarkovGrid;
 use rand_distr::{Distribution, StandardNormal};
@@ -112,7 +112,7 @@ pub fn lattice_pose(grid: &MarkovGrid, ix: i64, iy: i64, j: i64) -> Pose2 {
 /// kernels: `Bel⁻(c′) = Σ_c Bel(c) · (1/s²) Σ_u p(x(c′) | x_u(c), a) / Z_u(c)`, where `x_u(c)` are the `s²` spatial
 /// sub-points of cell `c` (at its heading bin's centre) and `Z_u(c)` sums the density over every lattice centre within `reach` cells (and `reach_theta` bins,
 /// or all bins when periodic) of `c`; then restricted to the free cells. Returns the unnormalised prediction.
-pub fn brute_force_predict<M: MotionModel>(
+pub fn brute_force_predict<M: MotionDensity>(
     grid: &MarkovGrid,
     prior: &[f64],
     motion: &M,

@@ -3,7 +3,7 @@
 
 #![allow(dead_code)]
 
-use mcl_filter::{MotionModel, ParticleSet, Rng, seeded};
+use mcl_filter::{BackwardMotion, MotionModel, ParticleSet, Rng, seeded};
 use mcl_geometry::Pose2;
 use mcl_motion::{Drive, Odometry, OdometryModel, OdometryParams};
 

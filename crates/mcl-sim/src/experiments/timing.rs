@@ -33,12 +33,12 @@ use crate::scenario::landmark::LandmarkConfig;
 use crate::scenario::map_world::{StartKind, odometry_model};
 use crate::scenario::range::{self, RangeModel, RangeScenarioConfig, RangeSensor};
 use anyhow::{Context, Result, bail};
-use mcl_density_tree::PoseBox;
 use mcl_filter::{
-    Algorithm, DualSampler, FilterParams, MotionModel, ParticleFilter, Proposal, SensorModel, StepContext, StepReport,
-    UniformBox, seeded_for,
+    Algorithm, BackwardMotion, DualSampler, FilterParams, MotionDensity, ParticleFilter, Proposal, SensorModel,
+    StepContext, StepReport, UniformBox, seeded_for,
 };
 use mcl_geometry::Point2;
+use mcl_geometry::PoseBox;
 use mcl_sensors::{BearingCameraParams, BearingDualSampler, RaycastBackend};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -408,7 +408,7 @@ fn measure<M, S, D, U>(
     seed: u64,
 ) -> Result<Vec<Measured>>
 where
-    M: MotionModel,
+    M: MotionDensity + BackwardMotion,
     M::Action: Sync,
     S: SensorModel,
     S::Reading: Sync,

@@ -232,10 +232,14 @@ impl RealDual {
 
     /// Writes the sampler with the fingerprints of `map` and of the training configuration, atomically.
     pub fn save(&self, path: &Path, map: &OccupancyGrid) -> Result<(), DualError> {
+        let mut bytes = Vec::new();
         match self {
-            RealDual::Grid(d) => d.save_to_path(path, map)?,
-            RealDual::Pool(d) => d.save_to_path(path, map)?,
+            RealDual::Grid(d) => d.save(&mut bytes, map)?,
+            RealDual::Pool(d) => d.save(&mut bytes, map)?,
         }
+        mcl_maps::atomic_write(path, &bytes).map_err(|source| {
+            LearnedDualError::Persist(mcl_density_tree::PersistError::Io { path: Some(path.to_path_buf()), source })
+        })?;
         Ok(())
     }
 

@@ -18,10 +18,10 @@ use super::laser::{LaserModel, ScanConversion};
 use super::params::{EstimateKind, LocalizationParams, ParamsError};
 use anyhow::{Context, Result, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
-use mcl_density_tree::PoseBox;
 use mcl_filter::{
     DualSampler, Estimate, Estimator, FilterConfig, ParticleFilter, ParticleSet, StepContext, StepReport, seeded,
 };
+use mcl_geometry::PoseBox;
 use mcl_geometry::{OccupancyGrid, Pose2};
 use mcl_logs::{Covariance3, FilterStats, Log, Trajectory, TrajectoryPoint};
 use mcl_motion::{Odometry, OdometryModel};

@@ -12,8 +12,8 @@
 
 use crate::robot::{Robot, Route};
 use anyhow::{Context, Result};
-use mcl_density_tree::PoseBox;
 use mcl_filter::{FilterParams, ParticleFilter, ParticleSet, Rng, StepContext, UniformBox};
+use mcl_geometry::PoseBox;
 use mcl_geometry::{Point2, Pose2};
 use mcl_motion::{Odometry, OdometryModel, OdometryParams};
 use mcl_sensors::{BearingCamera, BearingCameraParams, BearingDualSampler, BearingReading, Rect};

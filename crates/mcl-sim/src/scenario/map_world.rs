@@ -9,8 +9,8 @@
 
 use crate::robot::{Robot, Route};
 use anyhow::{Context, Result};
-use mcl_density_tree::PoseBox;
 use mcl_filter::{DualSampler, Estimator, FilterParams, ParticleFilter, Rng, SensorModel, StepContext};
+use mcl_geometry::PoseBox;
 use mcl_geometry::{OccupancyGrid, Point2, Pose2};
 use mcl_motion::{Odometry, OdometryModel, OdometryParams};
 use mcl_sensors::FreeSpaceUniform;

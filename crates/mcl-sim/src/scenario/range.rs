@@ -285,7 +285,9 @@ fn learned_dual(
     set.add_to(&mut builder)?;
     let dual = RangeDual::new(features.clone(), builder.build()?, sensor_fp)?;
     std::fs::create_dir_all(cache_dir).with_context(|| format!("creating {}", cache_dir.display()))?;
-    dual.save_to_path(&path, map)?;
+    let mut bytes = Vec::new();
+    dual.save(&mut bytes, map)?;
+    mcl_maps::atomic_write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
     eprintln!(
         "trained in {:.1} s: {} leaves, {:.1} MB, saved to {}",
         t.elapsed().as_secs_f64(),
