@@ -11,7 +11,7 @@
 //! - [`filter`]: [`ParticleFilter`], its parameters ([`FilterParams`] → [`FilterConfig`]), the step context and
 //!   the step report; the module documentation derives every importance weight.
 //! - [`resample`](mod@resample): multinomial, systematic, stratified and residual resampling, in-place application of copy counts.
-//! - [`kld`]: the KLD-sampling bound and the normal quantile it needs.
+//! - [`kld`]: the KLD-sampling bound and the normal quantile it needs; [`math`]: small numerical helpers.
 //! - [`estimate`]: weighted mean, covariance and the heaviest cluster's mean.
 //! - [`proposal`]: uniform-box and Gaussian proposals; [`toy`]: a linear-Gaussian system for tests and examples.
 //! - [`pipeline`]: the parts of a step (propagate, reweight, normalise), usable alone.
@@ -55,6 +55,7 @@
 pub mod estimate;
 pub mod filter;
 pub mod kld;
+pub mod math;
 pub mod model;
 pub mod particles;
 pub mod pipeline;

@@ -31,6 +31,7 @@ mod io;
 pub mod mosaic;
 pub mod raster;
 pub mod ros;
+pub mod spanned;
 mod yaml;
 
 pub use ascii::{load_ascii_map, parse_ascii_map, write_ascii_map};

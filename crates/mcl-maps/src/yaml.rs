@@ -5,82 +5,11 @@
 //! what, and got what (`field 'resolution': expected a positive number, got "-0.05"`).
 
 use crate::error::MapError;
+use crate::spanned::{Node, line_of};
 use mcl_geometry::Pose2;
-use serde::Deserialize;
-use serde::de::{self, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 use serde_saphyr::Spanned;
 use std::collections::BTreeMap;
-use std::fmt;
 use std::path::{Path, PathBuf};
-
-/// One YAML value, scalars typed by the YAML 1.2 core schema.
-#[derive(Debug)]
-pub(crate) enum Node {
-    Str(String),
-    Int(i128),
-    Float(f64),
-    Bool(bool),
-    Null,
-    Seq(Vec<Spanned<Node>>),
-    Map,
-}
-
-impl<'de> Deserialize<'de> for Node {
-    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        struct NodeVisitor;
-        impl<'de> Visitor<'de> for NodeVisitor {
-            type Value = Node;
-            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-                f.write_str("any YAML value")
-            }
-            fn visit_str<E>(self, v: &str) -> Result<Node, E> {
-                Ok(Node::Str(v.to_owned()))
-            }
-            fn visit_string<E>(self, v: String) -> Result<Node, E> {
-                Ok(Node::Str(v))
-            }
-            fn visit_bool<E>(self, v: bool) -> Result<Node, E> {
-                Ok(Node::Bool(v))
-            }
-            fn visit_i64<E>(self, v: i64) -> Result<Node, E> {
-                Ok(Node::Int(v as i128))
-            }
-            fn visit_u64<E>(self, v: u64) -> Result<Node, E> {
-                Ok(Node::Int(v as i128))
-            }
-            fn visit_i128<E>(self, v: i128) -> Result<Node, E> {
-                Ok(Node::Int(v))
-            }
-            fn visit_u128<E: de::Error>(self, v: u128) -> Result<Node, E> {
-                i128::try_from(v).map(Node::Int).map_err(|_| E::custom("integer too large"))
-            }
-            fn visit_f64<E>(self, v: f64) -> Result<Node, E> {
-                Ok(Node::Float(v))
-            }
-            fn visit_unit<E>(self) -> Result<Node, E> {
-                Ok(Node::Null)
-            }
-            fn visit_none<E>(self) -> Result<Node, E> {
-                Ok(Node::Null)
-            }
-            fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Node, D::Error> {
-                Node::deserialize(d)
-            }
-            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Node, A::Error> {
-                let mut items = Vec::new();
-                while let Some(item) = seq.next_element::<Spanned<Node>>()? {
-                    items.push(item);
-                }
-                Ok(Node::Seq(items))
-            }
-            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Node, A::Error> {
-                while map.next_entry::<IgnoredAny, IgnoredAny>()?.is_some() {}
-                Ok(Node::Map)
-            }
-        }
-        deserializer.deserialize_any(NodeVisitor)
-    }
-}
 
 /// What to do with keys a format does not define.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -97,11 +26,6 @@ pub(crate) struct Doc<'t> {
     text: &'t str,
     path: &'t Path,
     entries: BTreeMap<String, Spanned<Node>>,
-}
-
-/// 1-based line of a location, or `None` where serde-saphyr could not tell.
-fn line_of(loc: &serde_saphyr::Location) -> Option<u64> {
-    (loc.line() > 0).then(|| loc.line())
 }
 
 fn column_of(loc: &serde_saphyr::Location) -> Option<u64> {
@@ -179,7 +103,7 @@ impl<'t> Doc<'t> {
             Node::Str(s) => format!("{s:?}"),
             Node::Null => "nothing (null)".to_owned(),
             Node::Seq(_) => "a sequence".to_owned(),
-            Node::Map => "a mapping".to_owned(),
+            Node::Map(_) => "a mapping".to_owned(),
             scalar => {
                 let span = node.referenced.span();
                 let source = span.byte_offset().zip(span.byte_len()).and_then(|(start, len)| {

@@ -54,7 +54,7 @@ impl Default for EmConfig {
 /// The result of an EM fit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EmFit {
-    /// The fitted parameters (R and w as given).
+    /// The fitted parameters (w as given; the maximum range is the one given to [`fit_mixture`]).
     pub params: MixtureParams,
     /// Mean log-likelihood per reading: first under the initial parameters, then after each iteration.
     pub log_likelihood: Vec<f64>,
@@ -92,7 +92,12 @@ fn mean_log_likelihood(m: &Mixture, samples: &[BeamSample]) -> f64 {
 
 /// Fits the mixture weights, σ_hit and λ_short to `samples` by EM, starting from `initial` (module
 /// documentation). Samples with NaN or negative readings or non-finite expected ranges are ignored.
-pub fn fit_mixture(samples: &[BeamSample], initial: &MixtureParams, cfg: &EmConfig) -> Result<EmFit, EmError> {
+pub fn fit_mixture(
+    samples: &[BeamSample],
+    initial: &MixtureParams,
+    max_range: f64,
+    cfg: &EmConfig,
+) -> Result<EmFit, EmError> {
     if cfg.max_iterations == 0 {
         return Err(EmError::Config { field: "max_iterations", value: 0.0, expected: ">= 1" });
     }
@@ -102,7 +107,7 @@ pub fn fit_mixture(samples: &[BeamSample], initial: &MixtureParams, cfg: &EmConf
     if !(cfg.min_sigma_hit > 0.0 && cfg.min_sigma_hit.is_finite()) {
         return Err(EmError::Config { field: "min_sigma_hit", value: cfg.min_sigma_hit, expected: "> 0" });
     }
-    let mut mixture = initial.validate()?;
+    let mut mixture = initial.validate(max_range)?;
     let data: Vec<BeamSample> = samples
         .iter()
         .filter(|s| s.z >= 0.0 && s.g.is_finite())
@@ -141,7 +146,7 @@ pub fn fit_mixture(samples: &[BeamSample], initial: &MixtureParams, cfg: &EmConf
         let weights =
             if total > 0.0 { sums.map(|v| v / total) } else { [old.z_hit, old.z_short, old.z_max, old.z_rand] };
         let sigma_hit = if sums[0] > 0.0 {
-            fit_sigma(&data, &hit_resp, old.sigma_hit, old.max_range, cfg.min_sigma_hit)
+            fit_sigma(&data, &hit_resp, old.sigma_hit, max_range, cfg.min_sigma_hit)
         } else {
             old.sigma_hit
         };
@@ -156,7 +161,7 @@ pub fn fit_mixture(samples: &[BeamSample], initial: &MixtureParams, cfg: &EmConf
             lambda_short,
             ..old
         };
-        mixture = next.validate()?;
+        mixture = next.validate(max_range)?;
         let ll = mean_log_likelihood(&mixture, &data);
         let previous = *trace.last().unwrap_or(&ll);
         trace.push(ll);
@@ -307,16 +312,15 @@ mod tests {
             z_rand: 0.1,
             sigma_hit: 0.2,
             lambda_short: 0.5,
-            max_range: 10.0,
             max_range_width: 0.1,
         };
         let s = [BeamSample { z: 1.0, g: 1.0 }];
         let cfg = EmConfig { max_iterations: 0, ..Default::default() };
-        assert!(matches!(fit_mixture(&s, &p, &cfg), Err(EmError::Config { field: "max_iterations", .. })));
-        assert_eq!(fit_mixture(&[], &p, &EmConfig::default()), Err(EmError::NoSamples));
+        assert!(matches!(fit_mixture(&s, &p, 10.0, &cfg), Err(EmError::Config { field: "max_iterations", .. })));
+        assert_eq!(fit_mixture(&[], &p, 10.0, &EmConfig::default()), Err(EmError::NoSamples));
         let nan = [BeamSample { z: f64::NAN, g: 1.0 }];
-        assert_eq!(fit_mixture(&nan, &p, &EmConfig::default()), Err(EmError::NoSamples));
+        assert_eq!(fit_mixture(&nan, &p, 10.0, &EmConfig::default()), Err(EmError::NoSamples));
         let bad = MixtureParams { sigma_hit: -1.0, ..p };
-        assert!(matches!(fit_mixture(&s, &bad, &EmConfig::default()), Err(EmError::Initial(_))));
+        assert!(matches!(fit_mixture(&s, &bad, 10.0, &EmConfig::default()), Err(EmError::Initial(_))));
     }
 }

@@ -37,6 +37,7 @@
 //! samplers refuse (training drops such tuples, a query proposes nothing).
 
 use crate::scan::RangeScan;
+use mcl_filter::math::median_in_place;
 use mcl_geometry::{Fnv1a64, Point2};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
@@ -245,17 +246,6 @@ impl RobustFeatures {
     }
 }
 
-/// Median of a non-empty slice (mean of the two middle values for even lengths); reorders the slice.
-fn median(v: &mut [f64]) -> f64 {
-    let n = v.len();
-    let (_, &mut hi, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
-    if n % 2 == 1 {
-        return hi;
-    }
-    let lo = v[..n / 2].iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    0.5 * (lo + hi)
-}
-
 impl ScanFeatures for RobustFeatures {
     fn dim(&self) -> usize {
         3 + usize::from(self.config.min_range) + usize::from(self.config.max_range) + self.config.sectors as usize
@@ -315,7 +305,7 @@ impl ScanFeatures for RobustFeatures {
                 out[k + s] = if counts[s] == 0 { clip } else { sums[s] / counts[s] as f64 };
             }
         }
-        out[2] = if clipped.iter().any(|r| r.is_nan()) { f64::NAN } else { median(&mut clipped) };
+        out[2] = if clipped.iter().any(|r| r.is_nan()) { f64::NAN } else { median_in_place(&mut clipped) };
     }
 
     fn fingerprint(&self) -> u64 {

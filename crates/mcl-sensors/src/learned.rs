@@ -463,14 +463,14 @@ pub fn beam_model_fingerprint(params: &crate::BeamModelParams, geometry: &crate:
     let mut h = Fnv1a64::new();
     h.write(b"mcl-sensors/BeamModel/v1");
     for v in [
-        params.z_hit,
-        params.z_short,
-        params.z_max,
-        params.z_rand,
-        params.sigma_hit,
-        params.lambda_short,
+        params.mixture.z_hit,
+        params.mixture.z_short,
+        params.mixture.z_max,
+        params.mixture.z_rand,
+        params.mixture.sigma_hit,
+        params.mixture.lambda_short,
         params.laser_max_range,
-        params.max_range_width,
+        params.mixture.max_range_width,
     ] {
         h.write_f64(v);
     }

@@ -111,8 +111,9 @@ pub(crate) fn check_unit_sum(fields: &'static str, weights: &[f64]) -> Result<()
     if (sum - 1.0).abs() <= 1e-6 { Ok(()) } else { Err(SensorParamsError::WeightsDoNotSumToOne { fields, sum }) }
 }
 
-/// The parameters of the four-part beam mixture (module documentation). Field names are those of nav2_amcl where
-/// the concept is the same; `max_range` is nav2's `laser_max_range` (the models expose it under their own key).
+/// The parameters of the four-part beam mixture (module documentation), without the sensor's maximum range R,
+/// which each sensor's parameters give under their own key (`laser_max_range`, `sonar_max_range`) and
+/// [`MixtureParams::validate`] takes. Field names are those of nav2_amcl where the concept is the same.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MixtureParams {
     /// Weight of the correct-range Gaussian, `z_hit` (Probabilistic Robotics table 6.1; nav2_amcl `z_hit`).
@@ -127,16 +128,26 @@ pub struct MixtureParams {
     pub sigma_hit: f64,
     /// Rate λ_short of the short-reading exponential, per metre (PR eq. 6.7; nav2_amcl `lambda_short`).
     pub lambda_short: f64,
-    /// Maximum range R of the sensor, metres (PR's z_max; nav2_amcl `laser_max_range`).
-    pub max_range: f64,
     /// Width w of the uniform band `[R − w, R]` standing for the max-range point mass, metres.
     pub max_range_width: f64,
 }
 
 impl MixtureParams {
-    /// Validates the parameters into a [`Mixture`]; `max_range_field` is the key under which the caller exposes
-    /// `max_range` (for example `laser_max_range`), so errors name it.
-    pub(crate) fn validate_named(&self, max_range_field: &'static str) -> Result<Mixture, SensorParamsError> {
+    /// The mixture at noise level `p` (a fraction, 0.01 = 1%): σ_hit = p · 1 m, z_rand = p, z_max = p / 2,
+    /// z_short = [`crate::laser::beam::NOISE_LEVEL_Z_SHORT`] and z_hit the rest; λ_short and w kept.
+    /// Valid for `0 < p ≤ (1 − 0.05) / 1.5 ≈ 0.63` (beyond, z_hit would be negative and validation names it).
+    pub fn at_noise_level(&self, p: f64) -> Self {
+        let z_short = crate::laser::beam::NOISE_LEVEL_Z_SHORT;
+        Self { z_hit: 1.0 - z_short - 1.5 * p, z_short, z_max: 0.5 * p, z_rand: p, sigma_hit: p, ..*self }
+    }
+
+    /// Validates the parameters into a [`Mixture`] over `[0, max_range]`; `max_range_field` is the key under which
+    /// the caller exposes the maximum range (for example `laser_max_range`), so errors name it.
+    pub(crate) fn validate_named(
+        &self,
+        max_range: f64,
+        max_range_field: &'static str,
+    ) -> Result<Mixture, SensorParamsError> {
         check_non_negative("z_hit", self.z_hit)?;
         check_non_negative("z_short", self.z_short)?;
         check_non_negative("z_max", self.z_max)?;
@@ -144,21 +155,21 @@ impl MixtureParams {
         check_unit_sum("z_hit + z_short + z_max + z_rand", &[self.z_hit, self.z_short, self.z_max, self.z_rand])?;
         check_positive("sigma_hit", self.sigma_hit)?;
         check_positive("lambda_short", self.lambda_short)?;
-        check_positive(max_range_field, self.max_range)?;
+        check_positive(max_range_field, max_range)?;
         check_positive("max_range_width", self.max_range_width)?;
-        if self.max_range_width > self.max_range {
+        if self.max_range_width > max_range {
             return Err(SensorParamsError::OutOfRange {
                 field: "max_range_width",
                 value: self.max_range_width,
                 expected: "<= the maximum range",
             });
         }
-        Ok(Mixture::new(*self))
+        Ok(Mixture::new(*self, max_range))
     }
 
-    /// Validates the parameters into a [`Mixture`] (errors name `max_range` for the maximum range).
-    pub fn validate(&self) -> Result<Mixture, SensorParamsError> {
-        self.validate_named("max_range")
+    /// Validates the parameters into a [`Mixture`] over `[0, max_range]` (errors name `max_range`).
+    pub fn validate(&self, max_range: f64) -> Result<Mixture, SensorParamsError> {
+        self.validate_named(max_range, "max_range")
     }
 }
 
@@ -166,6 +177,8 @@ impl MixtureParams {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Mixture {
     params: MixtureParams,
+    /// R.
+    max_range: f64,
     inv_sigma: f64,
     /// z_hit / (σ √(2π)).
     hit_scale: f64,
@@ -180,23 +193,24 @@ pub struct Mixture {
 }
 
 impl Mixture {
-    fn new(params: MixtureParams) -> Self {
+    fn new(params: MixtureParams, max_range: f64) -> Self {
         let hit_scale = params.z_hit / (params.sigma_hit * TAU.sqrt());
-        let rand_density = params.z_rand / params.max_range;
+        let rand_density = params.z_rand / max_range;
         Self {
             params,
+            max_range,
             inv_sigma: 1.0 / params.sigma_hit,
             hit_scale,
             rand_density,
             max_density: params.z_max / params.max_range_width,
-            band_start: params.max_range - params.max_range_width,
+            band_start: max_range - params.max_range_width,
             block: BlockConstants {
-                usable: rand_density >= 1e-30 && params.max_range / params.sigma_hit < 1e6,
+                usable: rand_density >= 1e-30 && max_range / params.sigma_hit < 1e6,
                 hit_scale: hit_scale as f32,
                 sigma: params.sigma_hit as f32,
                 inv_sigma: (1.0 / params.sigma_hit) as f32,
                 lambda: params.lambda_short as f32,
-                max_range: params.max_range as f32,
+                max_range: max_range as f32,
             },
         }
     }
@@ -210,25 +224,25 @@ impl Mixture {
     /// The maximum range R, metres.
     #[inline]
     pub fn max_range(&self) -> f64 {
-        self.params.max_range
+        self.max_range
     }
 
     /// A reading as the density sees it: readings at or beyond R (and `+∞`) become R. NaN and negative readings
     /// are the caller's to skip; they are passed through unchanged.
     #[inline]
     pub fn clamp_reading(&self, z: f64) -> f64 {
-        if z >= self.params.max_range { self.params.max_range } else { z }
+        if z >= self.max_range { self.max_range } else { z }
     }
 
     /// An expected range clamped into `[0, R]`, NaN counting as R (nothing hit).
     #[inline]
     pub fn clamp_expected(&self, g: f64) -> f64 {
         if g >= 0.0 {
-            g.min(self.params.max_range)
+            g.min(self.max_range)
         } else if g < 0.0 {
             0.0
         } else {
-            self.params.max_range
+            self.max_range
         }
     }
 
@@ -237,11 +251,11 @@ impl Mixture {
     #[inline]
     pub fn hit_normaliser(&self, g: f64) -> f64 {
         let s = TRUNCATION_FREE_SIGMAS * self.params.sigma_hit;
-        if g > s && g < self.params.max_range - s {
+        if g > s && g < self.max_range - s {
             return 1.0;
         }
         let lo = upper_normal_tail(g * self.inv_sigma);
-        let hi = upper_normal_tail((self.params.max_range - g) * self.inv_sigma);
+        let hi = upper_normal_tail((self.max_range - g) * self.inv_sigma);
         1.0 / (1.0 - lo - hi).max(f64::MIN_POSITIVE)
     }
 
@@ -266,7 +280,7 @@ impl Mixture {
         let short =
             if z <= gs { p.lambda_short * (-p.lambda_short * z).exp() / -(-p.lambda_short * gs).exp_m1() } else { 0.0 };
         let max = if z >= self.band_start { 1.0 / p.max_range_width } else { 0.0 };
-        let rand = 1.0 / p.max_range;
+        let rand = 1.0 / self.max_range;
         [hit, short, max, rand]
     }
 
@@ -320,9 +334,9 @@ impl Mixture {
             let mass = -(-p.lambda_short * gs).exp_m1();
             (-(-v * mass).ln_1p() / p.lambda_short).min(gs)
         } else if u < p.z_hit + p.z_short + p.z_max {
-            p.max_range
+            self.max_range
         } else {
-            rng.random::<f64>() * p.max_range
+            rng.random::<f64>() * self.max_range
         }
     }
 
@@ -335,12 +349,12 @@ impl Mixture {
         for _ in 0..64 {
             let n: f64 = StandardNormal.sample(rng);
             let z = g + p.sigma_hit * n;
-            if (0.0..=p.max_range).contains(&z) {
+            if (0.0..=self.max_range).contains(&z) {
                 return z;
             }
         }
         loop {
-            let z = rng.random::<f64>() * p.max_range;
+            let z = rng.random::<f64>() * self.max_range;
             let t = (z - g) * self.inv_sigma;
             if rng.random::<f64>() < (-0.5 * t * t).exp() {
                 return z;
@@ -699,7 +713,6 @@ mod tests {
             z_rand: 0.1,
             sigma_hit: 0.2,
             lambda_short: 0.5,
-            max_range: 10.0,
             max_range_width: 0.1,
         }
     }
@@ -720,7 +733,7 @@ mod tests {
 
     #[test]
     fn beam_term_agrees_with_the_density() {
-        let m = params().validate().unwrap();
+        let m = params().validate(10.0).unwrap();
         for z in [0.0, 0.3, 2.0, 9.95, 10.0, 50.0, f64::INFINITY] {
             let term = m.beam_term(z).unwrap();
             for g in [0.0, 1e-4, 0.5, 2.0, 9.9, 10.0, 12.0] {
@@ -736,7 +749,7 @@ mod tests {
     #[test]
     fn block_evaluation_matches_the_exact_one() {
         for p in [params(), MixtureParams { sigma_hit: 0.01, lambda_short: 1e-6, ..params() }] {
-            let m = p.validate().unwrap();
+            let m = p.validate(10.0).unwrap();
             assert!(m.block_usable());
             let mut worst = 0.0f64;
             for i in 0..300 {
@@ -768,7 +781,7 @@ mod tests {
     #[test]
     fn log_density_survives_underflow() {
         let p = MixtureParams { z_hit: 1.0, z_short: 0.0, z_max: 0.0, z_rand: 0.0, sigma_hit: 0.1, ..params() };
-        let m = p.validate().unwrap();
+        let m = p.validate(10.0).unwrap();
         let term = m.beam_term(9.5).unwrap();
         let l = term.log_density(&m, 5.0);
         // 45 σ away (e^(−1012.5) underflows) and far from both ends of the range: ln(1 / (σ√2π)) − 1012.5.
@@ -778,17 +791,17 @@ mod tests {
 
     #[test]
     fn invalid_parameters_name_the_field() {
-        let check = |p: MixtureParams, field: &str| match p.validate() {
+        let check = |p: MixtureParams, field: &str| match p.validate(10.0) {
             Err(SensorParamsError::OutOfRange { field: f, .. }) => assert_eq!(f, field),
             other => panic!("expected an error on {field}, got {other:?}"),
         };
         check(MixtureParams { sigma_hit: 0.0, ..params() }, "sigma_hit");
         check(MixtureParams { lambda_short: -1.0, ..params() }, "lambda_short");
-        check(MixtureParams { max_range: 0.0, ..params() }, "max_range");
+        assert!(matches!(params().validate(0.0), Err(SensorParamsError::OutOfRange { field: "max_range", .. })));
         check(MixtureParams { z_rand: -0.1, z_hit: 0.9, ..params() }, "z_rand");
         check(MixtureParams { max_range_width: 20.0, ..params() }, "max_range_width");
         assert!(matches!(
-            MixtureParams { z_hit: 0.8, ..params() }.validate(),
+            MixtureParams { z_hit: 0.8, ..params() }.validate(10.0),
             Err(SensorParamsError::WeightsDoNotSumToOne { .. })
         ));
     }

@@ -39,22 +39,12 @@ use std::sync::Arc;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SonarParams {
-    /// Weight of the correct-range Gaussian, z_hit (Probabilistic Robotics table 6.1). Default 0.6.
-    pub z_hit: f64,
-    /// Weight of unexpected short readings, z_short (PR table 6.1). Default 0.1.
-    pub z_short: f64,
-    /// Weight of max-range failures (specular reflections), z_max (PR table 6.1). Default 0.2.
-    pub z_max: f64,
-    /// Weight of uniform random readings, z_rand (PR table 6.1). Default 0.1. The four weights sum to one.
-    pub z_rand: f64,
-    /// Standard deviation σ_hit of the correct-range Gaussian, metres (PR eq. 6.4). Default 0.3.
-    pub sigma_hit: f64,
-    /// Rate λ_short of the short-reading exponential, 1/m (PR eq. 6.7). Default 0.5.
-    pub lambda_short: f64,
+    /// The four-part beam mixture of each transducer, with wide noise and frequent max-range failures (specular
+    /// reflections). Default: z_hit 0.6, z_short 0.1, z_max 0.2, z_rand 0.1, σ_hit 0.3 m, λ_short 0.5 /m and a
+    /// 0.1 m max-range band.
+    pub mixture: MixtureParams,
     /// Maximum range R of a transducer, metres. Default 8 (Polaroid transducers of the B21 reach about 10 m).
     pub sonar_max_range: f64,
-    /// Width of the uniform band standing for the max-range point mass, metres ([`crate::mixture`]). Default 0.1.
-    pub max_range_width: f64,
     /// Number of transducers the simulator places evenly around the ring, starting straight ahead. Default 12
     /// (the article's, §6.4); 24 for a B21.
     pub n_transducers: usize,
@@ -73,14 +63,16 @@ pub struct SonarParams {
 impl Default for SonarParams {
     fn default() -> Self {
         Self {
-            z_hit: 0.6,
-            z_short: 0.1,
-            z_max: 0.2,
-            z_rand: 0.1,
-            sigma_hit: 0.3,
-            lambda_short: 0.5,
+            mixture: MixtureParams {
+                z_hit: 0.6,
+                z_short: 0.1,
+                z_max: 0.2,
+                z_rand: 0.1,
+                sigma_hit: 0.3,
+                lambda_short: 0.5,
+                max_range_width: 0.1,
+            },
             sonar_max_range: 8.0,
-            max_range_width: 0.1,
             n_transducers: 12,
             ring_radius: 0.25,
             cone_opening_deg: 15.0,
@@ -92,29 +84,15 @@ impl Default for SonarParams {
 }
 
 impl SonarParams {
-    /// The sonar of SPEC §4 at noise level `p`: σ_hit = p · 1 m, z_rand = p, z_max = p / 2, z_short =
+    /// The sonar at noise level `p`: σ_hit = p · 1 m, z_rand = p, z_max = p / 2, z_short =
     /// [`crate::laser::beam::NOISE_LEVEL_Z_SHORT`], z_hit the rest; the geometry at its defaults.
     pub fn at_noise_level(p: f64) -> Self {
-        let z_short = crate::laser::beam::NOISE_LEVEL_Z_SHORT;
-        Self { z_hit: 1.0 - z_short - 1.5 * p, z_short, z_max: 0.5 * p, z_rand: p, sigma_hit: p, ..Self::default() }
-    }
-
-    /// The mixture part of the parameters.
-    pub fn mixture(&self) -> MixtureParams {
-        MixtureParams {
-            z_hit: self.z_hit,
-            z_short: self.z_short,
-            z_max: self.z_max,
-            z_rand: self.z_rand,
-            sigma_hit: self.sigma_hit,
-            lambda_short: self.lambda_short,
-            max_range: self.sonar_max_range,
-            max_range_width: self.max_range_width,
-        }
+        let d = Self::default();
+        Self { mixture: d.mixture.at_noise_level(p), ..d }
     }
 
     fn check(&self, map: &OccupancyGrid) -> Result<Mixture, SensorParamsError> {
-        let mixture = self.mixture().validate_named("sonar_max_range")?;
+        let mixture = self.mixture.validate_named(self.sonar_max_range, "sonar_max_range")?;
         if self.n_transducers == 0 {
             return Err(SensorParamsError::ZeroCount { field: "n_transducers" });
         }

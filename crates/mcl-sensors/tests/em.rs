@@ -16,10 +16,12 @@ fn truth() -> MixtureParams {
         z_rand: 0.1,
         sigma_hit: 0.15,
         lambda_short: 0.8,
-        max_range: 12.0,
         max_range_width: 0.1,
     }
 }
+
+/// The maximum range of the generated readings, metres.
+const MAX_RANGE: f64 = 12.0;
 
 /// A crude start, as the article's "crude initial model": equal weights, wide Gaussian, slow exponential.
 fn crude(p: &MixtureParams) -> MixtureParams {
@@ -27,7 +29,7 @@ fn crude(p: &MixtureParams) -> MixtureParams {
 }
 
 fn draw(p: &MixtureParams, n: usize, rng: &mut Rng) -> Vec<BeamSample> {
-    let m = p.validate().unwrap();
+    let m = p.validate(MAX_RANGE).unwrap();
     (0..n)
         .map(|_| {
             let g = 0.5 + 11.0 * rng.random::<f64>();
@@ -79,7 +81,7 @@ fn em_recovers_the_generating_parameters() {
         },
     ] {
         let samples = draw(&truth, n, &mut rng);
-        let fit = fit_mixture(&samples, &crude(&truth), &EmConfig::default()).unwrap();
+        let fit = fit_mixture(&samples, &crude(&truth), MAX_RANGE, &EmConfig::default()).unwrap();
         println!("EM on {n} draws: {:?} after {} iterations (converged {})", fit.params, fit.iterations, fit.converged);
         assert!(fit.converged);
         check_fit(&fit.params, &truth, n, 5.0);
@@ -95,10 +97,12 @@ fn em_recovers_the_generating_parameters() {
 fn iteration_cap_and_tolerance_are_honoured() {
     let mut rng = rng(2);
     let samples = draw(&truth(), 5000, &mut rng);
-    let fit = fit_mixture(&samples, &crude(&truth()), &EmConfig { max_iterations: 3, ..Default::default() }).unwrap();
+    let fit = fit_mixture(&samples, &crude(&truth()), MAX_RANGE, &EmConfig { max_iterations: 3, ..Default::default() })
+        .unwrap();
     assert_eq!((fit.iterations, fit.converged, fit.log_likelihood.len()), (3, false, 4));
-    let loose = fit_mixture(&samples, &crude(&truth()), &EmConfig { tolerance: 1e-2, ..Default::default() }).unwrap();
-    let tight = fit_mixture(&samples, &crude(&truth()), &EmConfig::default()).unwrap();
+    let loose = fit_mixture(&samples, &crude(&truth()), MAX_RANGE, &EmConfig { tolerance: 1e-2, ..Default::default() })
+        .unwrap();
+    let tight = fit_mixture(&samples, &crude(&truth()), MAX_RANGE, &EmConfig::default()).unwrap();
     assert!(loose.converged && tight.converged && loose.iterations < tight.iterations);
     let last = loose.log_likelihood.len() - 1;
     assert!((loose.log_likelihood[last] - loose.log_likelihood[last - 1]).abs() < 1e-2);
@@ -109,12 +113,15 @@ fn em_recovers_parameters_from_simulated_office_scans() {
     // The full path: scans simulated in the office at known poses, (z, g) pairs from the model's ray casting.
     let map = office();
     let sim_params = BeamModelParams {
-        z_hit: 0.75,
-        z_short: 0.1,
-        z_max: 0.05,
-        z_rand: 0.1,
-        sigma_hit: 0.1,
-        lambda_short: 0.5,
+        mixture: MixtureParams {
+            z_hit: 0.75,
+            z_short: 0.1,
+            z_max: 0.05,
+            z_rand: 0.1,
+            sigma_hit: 0.1,
+            lambda_short: 0.5,
+            max_range_width: 0.1,
+        },
         laser_max_range: 20.0,
         max_beams: 181,
         ..Default::default()
@@ -136,12 +143,12 @@ fn em_recovers_parameters_from_simulated_office_scans() {
         z_rand: 0.2,
         sigma_hit: 0.5,
         lambda_short: 0.1,
-        ..sim_params.mixture()
+        ..sim_params.mixture
     };
-    let fit = fit_mixture(&samples, &start, &EmConfig::default()).unwrap();
+    let fit = fit_mixture(&samples, &start, sim_params.laser_max_range, &EmConfig::default()).unwrap();
     println!("EM on {} simulated office beams: {:?}", samples.len(), fit.params);
     // Beams of one scan share a pose, so they are not independent draws of g; the tolerance is widened to 6.
-    check_fit(&fit.params, &sim_params.mixture(), samples.len(), 6.0);
+    check_fit(&fit.params, &sim_params.mixture, samples.len(), 6.0);
     // The fitted parameters plug back into a model.
-    assert!(sim_params.with_mixture(&fit.params).validate(&map).is_ok());
+    assert!(BeamModelParams { mixture: fit.params, ..sim_params }.validate(&map).is_ok());
 }

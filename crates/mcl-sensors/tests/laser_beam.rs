@@ -19,14 +19,21 @@ fn parameter_sets() -> Vec<BeamModelParams> {
         BeamModelParams::at_noise_level(0.01),
         BeamModelParams::at_noise_level(0.2),
         BeamModelParams::at_noise_level(0.5),
-        BeamModelParams { laser_max_range: 8.0, lambda_short: 2.0, sigma_hit: 1.5, ..Default::default() },
         BeamModelParams {
-            z_hit: 0.3,
-            z_short: 0.6,
-            z_max: 0.05,
-            z_rand: 0.05,
+            mixture: MixtureParams { lambda_short: 2.0, sigma_hit: 1.5, ..BeamModelParams::default().mixture },
+            laser_max_range: 8.0,
+            ..Default::default()
+        },
+        BeamModelParams {
+            mixture: MixtureParams {
+                z_hit: 0.3,
+                z_short: 0.6,
+                z_max: 0.05,
+                z_rand: 0.05,
+                max_range_width: 0.5,
+                ..BeamModelParams::default().mixture
+            },
             laser_max_range: 5.0,
-            max_range_width: 0.5,
             ..Default::default()
         },
     ]
@@ -40,13 +47,14 @@ fn expected_ranges(r: f64) -> Vec<f64> {
 #[test]
 fn per_beam_density_integrates_to_one() {
     for params in parameter_sets() {
-        let m: MixtureParams = params.mixture();
-        let mix = m.validate().unwrap();
-        for g in expected_ranges(m.max_range) {
+        let m: MixtureParams = params.mixture;
+        let r = params.laser_max_range;
+        let mix = m.validate(r).unwrap();
+        for g in expected_ranges(r) {
             let f = |z: f64| mix.density(z, g);
             let h = (m.sigma_hit / 40.0).min(m.max_range_width / 40.0).min(0.01);
-            let breaks = [g, g.max(1e-3), m.max_range - m.max_range_width];
-            let total = integrate_piecewise(&f, 0.0, m.max_range, &breaks, h);
+            let breaks = [g, g.max(1e-3), r - m.max_range_width];
+            let total = integrate_piecewise(&f, 0.0, r, &breaks, h);
             assert!((total - 1.0).abs() < 1e-6, "{params:?} g = {g}: ∫ p = {total}");
         }
     }
@@ -70,11 +78,12 @@ fn per_beam_density_integrates_to_one_at_map_poses() {
 /// χ² of `draws` against the mixture at expected range `g`, with bins refined around `g` and the max-range band
 /// as one bin (the simulator's max-range reads exactly R; see `mixture`).
 fn check_draws(params: &BeamModelParams, g: f64, draws: &[f64]) {
-    let m = params.mixture();
-    let mix = m.validate().unwrap();
-    let band = m.max_range - m.max_range_width;
+    let m = params.mixture;
+    let r = params.laser_max_range;
+    let mix = m.validate(r).unwrap();
+    let band = r - m.max_range_width;
     let mut edges = edges_around(band, 60, &[g], (m.sigma_hit / 2.0).min(0.25), 4.0 * m.sigma_hit);
-    edges.push(m.max_range);
+    edges.push(r);
     let probs: Vec<f64> = edges
         .windows(2)
         .map(|w| {
@@ -91,7 +100,7 @@ fn check_draws(params: &BeamModelParams, g: f64, draws: &[f64]) {
 fn mixture_samples_match_the_density() {
     let mut rng = rng(17);
     for params in parameter_sets() {
-        let mix = params.mixture().validate().unwrap();
+        let mix = params.mixture.validate(params.laser_max_range).unwrap();
         for g in expected_ranges(params.laser_max_range) {
             let draws: Vec<f64> = (0..20_000).map(|_| mix.sample(g, &mut rng)).collect();
             assert!(draws.iter().all(|z| (0.0..=params.laser_max_range).contains(z)));
@@ -352,20 +361,26 @@ fn invalid_parameters_are_errors_naming_the_field() {
         assert!(e.to_string().contains(field), "{e}");
         assert_eq!(field_of(e), field);
     };
-    check(BeamModelParams { sigma_hit: 0.0, ..d }, "sigma_hit");
-    check(BeamModelParams { sigma_hit: -0.1, ..d }, "sigma_hit");
-    check(BeamModelParams { sigma_hit: f64::NAN, ..d }, "sigma_hit");
-    check(BeamModelParams { z_short: -0.1, z_hit: 0.9, z_rand: 0.15, ..d }, "z_short");
-    check(BeamModelParams { z_hit: 0.7, ..d }, "z_hit + z_short + z_max + z_rand");
+    check(BeamModelParams { mixture: MixtureParams { sigma_hit: 0.0, ..d.mixture }, ..d }, "sigma_hit");
+    check(BeamModelParams { mixture: MixtureParams { sigma_hit: -0.1, ..d.mixture }, ..d }, "sigma_hit");
+    check(BeamModelParams { mixture: MixtureParams { sigma_hit: f64::NAN, ..d.mixture }, ..d }, "sigma_hit");
+    check(
+        BeamModelParams { mixture: MixtureParams { z_short: -0.1, z_hit: 0.9, z_rand: 0.15, ..d.mixture }, ..d },
+        "z_short",
+    );
+    check(
+        BeamModelParams { mixture: MixtureParams { z_hit: 0.7, ..d.mixture }, ..d },
+        "z_hit + z_short + z_max + z_rand",
+    );
     check(BeamModelParams { laser_max_range: 0.0, ..d }, "laser_max_range");
     check(BeamModelParams { laser_max_range: -5.0, ..d }, "laser_max_range");
-    check(BeamModelParams { lambda_short: 0.0, ..d }, "lambda_short");
+    check(BeamModelParams { mixture: MixtureParams { lambda_short: 0.0, ..d.mixture }, ..d }, "lambda_short");
     check(BeamModelParams { max_beams: 0, ..d }, "max_beams");
-    check(BeamModelParams { max_range_width: 0.0, ..d }, "max_range_width");
+    check(BeamModelParams { mixture: MixtureParams { max_range_width: 0.0, ..d.mixture }, ..d }, "max_range_width");
     check(BeamModelParams { backend: RaycastBackend::RangeTable { angle_bins: 0 }, ..d }, "backend.angle_bins");
     check(BeamModelParams::at_noise_level(0.7), "z_hit");
     // Weights within 1e-6 of one are accepted.
-    assert!(BeamModelParams { z_hit: 0.8 + 5e-7, ..d }.validate(&map).is_ok());
+    assert!(BeamModelParams { mixture: MixtureParams { z_hit: 0.8 + 5e-7, ..d.mixture }, ..d }.validate(&map).is_ok());
     let walls = mcl_geometry::OccupancyGrid::filled(*map.geometry(), mcl_geometry::Occupancy::Occupied);
     assert_eq!(d.validate(&walls).unwrap_err(), SensorParamsError::NoFreeSpace);
 }
@@ -376,9 +391,9 @@ fn parameters_read_with_nav2_names() {
                    "lambda_short": 0.2, "laser_max_range": 30.0, "max_beams": 90,
                    "backend": {"range_table": {"angle_bins": 720}}}"#;
     let p: BeamModelParams = serde_json::from_str(json).unwrap();
-    assert_eq!((p.z_hit, p.sigma_hit, p.max_beams, p.laser_max_range), (0.5, 0.15, 90, 30.0));
+    assert_eq!((p.mixture.z_hit, p.mixture.sigma_hit, p.max_beams, p.laser_max_range), (0.5, 0.15, 90, 30.0));
     assert_eq!(p.backend, RaycastBackend::RangeTable { angle_bins: 720 });
-    assert_eq!(p.max_range_width, BeamModelParams::default().max_range_width);
+    assert_eq!(p.mixture.max_range_width, BeamModelParams::default().mixture.max_range_width);
     assert!(serde_json::from_str::<BeamModelParams>(r#"{"z_hitt": 0.5}"#).is_err());
     let back: BeamModelParams = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
     assert_eq!(back, p);

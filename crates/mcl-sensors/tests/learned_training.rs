@@ -201,7 +201,10 @@ fn the_beam_models_simulator_trains_a_sampler() {
     let simulate = |x: &Pose2, rng: &mut mcl_filter::Rng| model.simulate(x, &geometry, rng);
     let set = synthetic_training_set(&features, &free, simulate, &SyntheticConfig { scans: 50_000, seed: 5 }).unwrap();
     let fp = mcl_sensors::beam_model_fingerprint(&params, &geometry);
-    let other = mcl_sensors::BeamModelParams { sigma_hit: 0.1, ..params };
+    let other = mcl_sensors::BeamModelParams {
+        mixture: mcl_sensors::MixtureParams { sigma_hit: 0.1, ..params.mixture },
+        ..params
+    };
     assert_ne!(fp, mcl_sensors::beam_model_fingerprint(&other, &geometry));
     let dual = LearnedDual::new(features, build_grid(&set, &map), fp).unwrap();
     let mut rng = seeded(6);

@@ -152,12 +152,15 @@ fn corrected_poses_score_higher_than_shifted_poses() {
     let everything = vec![true; fits.len()];
     // The EM fit of `em_fit_on_the_real_scans` (all 406 scans), rounded.
     let fitted = BeamModelParams {
-        z_hit: 0.834,
-        z_short: 0.030,
-        z_max: 0.027,
-        z_rand: 0.109,
-        sigma_hit: 0.134,
-        lambda_short: 1e-3,
+        mixture: MixtureParams {
+            z_hit: 0.834,
+            z_short: 0.030,
+            z_max: 0.027,
+            z_rand: 0.109,
+            sigma_hit: 0.134,
+            lambda_short: 1e-3,
+            ..beam_params().mixture
+        },
         ..beam_params()
     };
     let mut results = Vec::new();
@@ -216,7 +219,7 @@ fn em_fit_on_the_real_scans() {
         z_rand: 0.25,
         sigma_hit: 0.5,
         lambda_short: 0.2,
-        ..params.mixture()
+        ..params.mixture
     };
     for (label, only_fitting) in [("all 406 scans", false), ("the scans whose reference fits the map", true)] {
         let mut samples = Vec::new();
@@ -225,7 +228,7 @@ fn em_fit_on_the_real_scans() {
                 model.beam_samples(scan, pose, &mut samples);
             }
         }
-        let fit = fit_mixture(&samples, &start, &EmConfig::default()).unwrap();
+        let fit = fit_mixture(&samples, &start, params.laser_max_range, &EmConfig::default()).unwrap();
         let p = fit.params;
         println!(
             "EM on {} CSAIL beams of {label} ({} iterations, converged {}): z_hit {:.4}, z_short {:.4}, z_max {:.4}, \
@@ -245,7 +248,7 @@ fn em_fit_on_the_real_scans() {
         assert!(fit.converged);
         assert!(fit.log_likelihood.windows(2).all(|w| w[1] >= w[0] - 1e-12));
         // The fitted model is a valid model, and it explains the real readings better than the defaults.
-        let fitted = params.with_mixture(&p).validate(&data.map).unwrap();
+        let fitted = BeamModelParams { mixture: p, ..params }.validate(&data.map).unwrap();
         let default_ll: f64 = samples.iter().map(|s| model.mixture().log_density(s.z, s.g)).sum();
         let fitted_ll: f64 = samples.iter().map(|s| fitted.mixture().log_density(s.z, s.g)).sum();
         println!("  total ln p of these beams: defaults {default_ll:.0}, fitted {fitted_ll:.0}");

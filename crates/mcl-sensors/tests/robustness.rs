@@ -12,7 +12,9 @@ use mcl_filter::{
 };
 use mcl_geometry::PoseBox;
 use mcl_geometry::{Grid, GridGeometry, Occupancy, OccupancyGrid, Pose2};
-use mcl_sensors::{BeamModel, BeamModelParams, FreeSpaceUniform, LikelihoodFieldParams, RangeScan, ScanGeometry};
+use mcl_sensors::{
+    BeamModel, BeamModelParams, FreeSpaceUniform, LikelihoodFieldParams, MixtureParams, RangeScan, ScanGeometry,
+};
 use range_common::*;
 
 const BEAMS: usize = 120;
@@ -253,10 +255,16 @@ fn extreme_sensor_parameters_give_finite_weights() {
     }
     let b = BeamModelParams::default();
     let beams = [
-        BeamModelParams { sigma_hit: 1e-4, ..b },
-        BeamModelParams { lambda_short: 1e3, ..b },
-        BeamModelParams { z_hit: 1.0, z_short: 0.0, z_max: 0.0, z_rand: 0.0, ..b },
-        BeamModelParams { z_hit: 0.0, z_short: 0.0, z_max: 0.0, z_rand: 1.0, ..b },
+        BeamModelParams { mixture: MixtureParams { sigma_hit: 1e-4, ..b.mixture }, ..b },
+        BeamModelParams { mixture: MixtureParams { lambda_short: 1e3, ..b.mixture }, ..b },
+        BeamModelParams {
+            mixture: MixtureParams { z_hit: 1.0, z_short: 0.0, z_max: 0.0, z_rand: 0.0, ..b.mixture },
+            ..b
+        },
+        BeamModelParams {
+            mixture: MixtureParams { z_hit: 0.0, z_short: 0.0, z_max: 0.0, z_rand: 1.0, ..b.mixture },
+            ..b
+        },
     ];
     for (k, p) in beams.iter().enumerate() {
         let Ok(beam) = p.validate(map) else { continue };

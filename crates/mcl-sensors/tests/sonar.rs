@@ -5,7 +5,7 @@ mod range_common;
 
 use mcl_filter::{Poses, SensorModel};
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2, RangeTable, RangeTableConfig};
-use mcl_sensors::{RangeScan, RaycastBackend, SensorParamsError, SonarParams};
+use mcl_sensors::{MixtureParams, RangeScan, RaycastBackend, SensorParamsError, SonarParams};
 use range_common::*;
 use std::sync::Arc;
 
@@ -15,9 +15,9 @@ fn parameter_sets() -> Vec<SonarParams> {
         SonarParams::at_noise_level(0.01),
         SonarParams::at_noise_level(0.3),
         SonarParams {
+            mixture: MixtureParams { sigma_hit: 0.8, ..SonarParams::default().mixture },
             n_transducers: 24,
             cone_opening_deg: 25.0,
-            sigma_hit: 0.8,
             sonar_max_range: 5.0,
             ..Default::default()
         },
@@ -34,8 +34,8 @@ fn per_transducer_density_integrates_to_one() {
         for (k, pose) in free_poses(&map, 10, 1).iter().enumerate() {
             let g = model.cone_range(pose.position(), pose.theta + k as f64);
             let f = |z: f64| mix.density(z, g);
-            let h = (params.sigma_hit / 40.0).min(0.0025);
-            let total = integrate_piecewise(&f, 0.0, r, &[g, g.max(1e-3), r - params.max_range_width], h);
+            let h = (params.mixture.sigma_hit / 40.0).min(0.0025);
+            let total = integrate_piecewise(&f, 0.0, r, &[g, g.max(1e-3), r - params.mixture.max_range_width], h);
             assert!((total - 1.0).abs() < 1e-6, "{params:?} g = {g}: ∫ = {total}");
         }
     }
@@ -58,14 +58,15 @@ fn simulated_readings_match_the_density() {
             let t = model.transducer_poses(&scans[0])[i];
             let origin = pose.transform_point(t.position());
             let g = model.cone_range(origin, pose.theta + t.theta);
-            let band = r - params.max_range_width;
-            let mut edges = edges_around(band, 40, &[g], (params.sigma_hit / 2.0).min(0.2), 4.0 * params.sigma_hit);
+            let band = r - params.mixture.max_range_width;
+            let mut edges =
+                edges_around(band, 40, &[g], (params.mixture.sigma_hit / 2.0).min(0.2), 4.0 * params.mixture.sigma_hit);
             edges.push(r);
             let probs: Vec<f64> = edges
                 .windows(2)
                 .map(|w| {
                     let f = |z: f64| mix.density(z, g);
-                    integrate_piecewise(&f, w[0], w[1], &[g, g.max(1e-3)], (params.sigma_hit / 40.0).min(0.005))
+                    integrate_piecewise(&f, w[0], w[1], &[g, g.max(1e-3)], (params.mixture.sigma_hit / 40.0).min(0.005))
                 })
                 .collect();
             let draws: Vec<f64> = scans.iter().map(|s| s.ranges[i]).collect();
@@ -244,9 +245,9 @@ fn invalid_parameters_are_errors_naming_the_field() {
         let e = p.validate(&map).unwrap_err();
         assert!(e.to_string().contains(field), "{e} should name {field}");
     };
-    check(SonarParams { sigma_hit: 0.0, ..d }, "sigma_hit");
-    check(SonarParams { z_max: -0.2, z_hit: 1.0, ..d }, "z_max");
-    check(SonarParams { z_hit: 0.1, ..d }, "z_hit + z_short + z_max + z_rand");
+    check(SonarParams { mixture: MixtureParams { sigma_hit: 0.0, ..d.mixture }, ..d }, "sigma_hit");
+    check(SonarParams { mixture: MixtureParams { z_max: -0.2, z_hit: 1.0, ..d.mixture }, ..d }, "z_max");
+    check(SonarParams { mixture: MixtureParams { z_hit: 0.1, ..d.mixture }, ..d }, "z_hit + z_short + z_max + z_rand");
     check(SonarParams { sonar_max_range: -1.0, ..d }, "sonar_max_range");
     check(SonarParams { n_transducers: 0, ..d }, "n_transducers");
     check(SonarParams { rays_per_cone: 0, ..d }, "rays_per_cone");
@@ -257,7 +258,7 @@ fn invalid_parameters_are_errors_naming_the_field() {
     let walls = OccupancyGrid::filled(*map.geometry(), Occupancy::Occupied);
     assert_eq!(d.validate(&walls).unwrap_err(), SensorParamsError::NoFreeSpace);
     let p: SonarParams = serde_json::from_str(r#"{"n_transducers": 24, "cone_opening_deg": 20.0}"#).unwrap();
-    assert_eq!((p.n_transducers, p.cone_opening_deg, p.z_max), (24, 20.0, 0.2));
+    assert_eq!((p.n_transducers, p.cone_opening_deg, p.mixture.z_max), (24, 20.0, 0.2));
 }
 
 #[test]

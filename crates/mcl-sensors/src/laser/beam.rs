@@ -46,28 +46,14 @@ pub const NOISE_LEVEL_Z_SHORT: f64 = 0.05;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BeamModelParams {
-    /// Weight of the correct-range Gaussian, z_hit (Probabilistic Robotics table 6.1; nav2_amcl `z_hit`).
-    /// Default 0.8.
-    pub z_hit: f64,
-    /// Weight of unexpected short readings, z_short (PR table 6.1; nav2_amcl `z_short`). Default 0.1.
-    pub z_short: f64,
-    /// Weight of max-range failures, z_max (PR table 6.1; nav2_amcl `z_max`). Default 0.05.
-    pub z_max: f64,
-    /// Weight of uniform random readings, z_rand (PR table 6.1; nav2_amcl `z_rand`). Default 0.05.
-    /// The four weights must sum to one (nav2's defaults, 0.5 + 0.05 + 0.05 + 0.5, do not).
-    pub z_rand: f64,
-    /// Standard deviation σ_hit of the correct-range Gaussian, metres (PR eq. 6.4; nav2_amcl `sigma_hit`).
-    /// Default 0.2 (nav2's).
-    pub sigma_hit: f64,
-    /// Rate λ_short of the short-reading exponential, 1/m (PR eq. 6.7; nav2_amcl `lambda_short`). Default 0.1
-    /// (nav2's).
-    pub lambda_short: f64,
+    /// The four-part beam mixture (nav2_amcl's `z_hit`, `z_short`, `z_max`, `z_rand`, `sigma_hit`,
+    /// `lambda_short`). Default: z_hit 0.8, z_short 0.1, z_max 0.05, z_rand 0.05, σ_hit 0.2 m and λ_short 0.1 /m
+    /// (nav2's σ and λ), a 0.1 m max-range band. The four weights must sum to one (nav2's defaults, 0.5 + 0.05 +
+    /// 0.05 + 0.5, do not).
+    pub mixture: MixtureParams,
     /// Maximum range R of the laser, metres (PR's z_max; nav2_amcl `laser_max_range`, which must be given here:
     /// nav2's −1 "use the scan's" has no equivalent). Default 100 (nav2's).
     pub laser_max_range: f64,
-    /// Width w of the uniform band `[R − w, R]` that stands for the max-range point mass, metres (see
-    /// [`crate::mixture`]). Default 0.1.
-    pub max_range_width: f64,
     /// Number of evenly spaced beams used per scan ([`super::select_beams`]; nav2_amcl `max_beams`). Default 60,
     /// the article's 60 beams over 180° (§6.4).
     pub max_beams: usize,
@@ -80,14 +66,16 @@ pub struct BeamModelParams {
 impl Default for BeamModelParams {
     fn default() -> Self {
         Self {
-            z_hit: 0.8,
-            z_short: 0.1,
-            z_max: 0.05,
-            z_rand: 0.05,
-            sigma_hit: 0.2,
-            lambda_short: 0.1,
+            mixture: MixtureParams {
+                z_hit: 0.8,
+                z_short: 0.1,
+                z_max: 0.05,
+                z_rand: 0.05,
+                sigma_hit: 0.2,
+                lambda_short: 0.1,
+                max_range_width: 0.1,
+            },
             laser_max_range: 100.0,
-            max_range_width: 0.1,
             max_beams: 60,
             backend: RaycastBackend::Online,
             raycast: RayCastConfig::default(),
@@ -96,51 +84,16 @@ impl Default for BeamModelParams {
 }
 
 impl BeamModelParams {
-    /// The laser of SPEC §4 at noise level `p` (a fraction, 0.01 = 1%): σ_hit = p · 1 m, z_rand = p, z_max = p / 2,
+    /// The laser at noise level `p` (a fraction, 0.01 = 1%): σ_hit = p · 1 m, z_rand = p, z_max = p / 2,
     /// z_short = [`NOISE_LEVEL_Z_SHORT`] and z_hit the rest; the other fields at their defaults. Valid for
     /// `0 < p ≤ (1 − 0.05) / 1.5 ≈ 0.63` (beyond, z_hit would be negative and validation names it).
     pub fn at_noise_level(p: f64) -> Self {
-        Self {
-            z_hit: 1.0 - NOISE_LEVEL_Z_SHORT - 1.5 * p,
-            z_short: NOISE_LEVEL_Z_SHORT,
-            z_max: 0.5 * p,
-            z_rand: p,
-            sigma_hit: p,
-            ..Self::default()
-        }
-    }
-
-    /// The mixture part of the parameters.
-    pub fn mixture(&self) -> MixtureParams {
-        MixtureParams {
-            z_hit: self.z_hit,
-            z_short: self.z_short,
-            z_max: self.z_max,
-            z_rand: self.z_rand,
-            sigma_hit: self.sigma_hit,
-            lambda_short: self.lambda_short,
-            max_range: self.laser_max_range,
-            max_range_width: self.max_range_width,
-        }
-    }
-
-    /// The same parameters with the mixture part replaced (for example by an EM fit, [`crate::em`]).
-    pub fn with_mixture(self, m: &MixtureParams) -> Self {
-        Self {
-            z_hit: m.z_hit,
-            z_short: m.z_short,
-            z_max: m.z_max,
-            z_rand: m.z_rand,
-            sigma_hit: m.sigma_hit,
-            lambda_short: m.lambda_short,
-            laser_max_range: m.max_range,
-            max_range_width: m.max_range_width,
-            ..self
-        }
+        let d = Self::default();
+        Self { mixture: d.mixture.at_noise_level(p), ..d }
     }
 
     fn check(&self, map: &OccupancyGrid) -> Result<Mixture, SensorParamsError> {
-        let mixture = self.mixture().validate_named("laser_max_range")?;
+        let mixture = self.mixture.validate_named(self.laser_max_range, "laser_max_range")?;
         if self.max_beams == 0 {
             return Err(SensorParamsError::ZeroCount { field: "max_beams" });
         }

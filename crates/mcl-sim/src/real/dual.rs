@@ -18,8 +18,8 @@ use mcl_geometry::{Fnv1a64, OccupancyGrid, Pose2};
 use mcl_sensors::features::FeatureConfigError;
 use mcl_sensors::learned::{PreparedScan, pose_bounds};
 use mcl_sensors::{
-    ArticleFeatures, BeamModelParams, LearnedDual, LearnedDualError, RangeScan, RobustFeatureConfig, ScanFeatures,
-    ScanGeometry, Subsampled, SyntheticConfig, free_space_of, synthetic_training_set,
+    ArticleFeatures, BeamModelParams, LearnedDual, LearnedDualError, MixtureParams, RangeScan, RobustFeatureConfig,
+    ScanFeatures, ScanGeometry, Subsampled, SyntheticConfig, free_space_of, synthetic_training_set,
 };
 use serde::Serialize;
 use std::path::Path;
@@ -79,12 +79,15 @@ impl DualTraining {
             (0.85, 0.05, 0.05, 0.05)
         };
         let simulator = BeamModelParams {
-            z_hit,
-            z_short,
-            z_max,
-            z_rand,
-            sigma_hit: params.sigma_hit,
-            lambda_short: params.lambda_short,
+            mixture: MixtureParams {
+                z_hit,
+                z_short,
+                z_max,
+                z_rand,
+                sigma_hit: params.sigma_hit,
+                lambda_short: params.lambda_short,
+                ..BeamModelParams::default().mixture
+            },
             laser_max_range: max_range,
             max_beams: params.dual_beams,
             ..BeamModelParams::default()
@@ -108,9 +111,16 @@ impl DualTraining {
         h.write_u64(self.scans as u64);
         h.write_u64(self.beams as u64);
         let s = &self.simulator;
-        for v in
-            [s.z_hit, s.z_short, s.z_max, s.z_rand, s.sigma_hit, s.lambda_short, s.laser_max_range, s.max_range_width]
-        {
+        for v in [
+            s.mixture.z_hit,
+            s.mixture.z_short,
+            s.mixture.z_max,
+            s.mixture.z_rand,
+            s.mixture.sigma_hit,
+            s.mixture.lambda_short,
+            s.laser_max_range,
+            s.mixture.max_range_width,
+        ] {
             h.write_f64(v);
         }
         // The mounting read from a log's poses varies in the last digits from log to log of one robot: 0.1 mm and

@@ -26,4 +26,3 @@ pub mod mapping;
 pub mod params;
 pub mod render;
 pub mod runs;
-mod yaml;

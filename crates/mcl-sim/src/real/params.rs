@@ -21,13 +21,13 @@
 //! - `update_min_d` is compared with the distance travelled since the last update (nav2 compares each of the odometry
 //!   frame's |Δx| and |Δy| with it).
 
-use super::yaml::{self, Node, line_of};
 use mcl_filter::{Algorithm, FilterParams};
 use mcl_geometry::Pose2;
+use mcl_maps::spanned::Spanned;
+use mcl_maps::spanned::{self as yaml, Node, line_of};
 use mcl_motion::{Drive, OdometryParams};
-use mcl_sensors::{BeamModelParams, LikelihoodFieldParams, RaycastBackend};
+use mcl_sensors::{BeamModelParams, LikelihoodFieldParams, MixtureParams, RaycastBackend};
 use serde::Serialize;
-use serde_saphyr::Spanned;
 use std::fmt;
 use std::path::Path;
 use thiserror::Error;
@@ -899,12 +899,15 @@ impl LocalizationParams {
     /// The beam-model parameters.
     pub fn beam(&self, log_max_range: f64) -> BeamModelParams {
         BeamModelParams {
-            z_hit: self.z_hit,
-            z_short: self.z_short,
-            z_max: self.z_max,
-            z_rand: self.z_rand,
-            sigma_hit: self.sigma_hit,
-            lambda_short: self.lambda_short,
+            mixture: MixtureParams {
+                z_hit: self.z_hit,
+                z_short: self.z_short,
+                z_max: self.z_max,
+                z_rand: self.z_rand,
+                sigma_hit: self.sigma_hit,
+                lambda_short: self.lambda_short,
+                ..BeamModelParams::default().mixture
+            },
             laser_max_range: self.max_range_for(log_max_range),
             max_beams: self.max_beams,
             backend: self.beam_raycast,

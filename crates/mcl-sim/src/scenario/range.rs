@@ -205,8 +205,8 @@ fn models(cfg: &RangeScenarioConfig, map: &OccupancyGrid, z_short: Option<f64>) 
             p.backend = RaycastBackend::RangeTable { angle_bins: cfg.table_bins };
             if let Some(z) = z_short {
                 // People in front of the sensor: more short readings, taken from the correct-range part.
-                p.z_hit -= z - p.z_short;
-                p.z_short = z;
+                p.mixture.z_hit -= z - p.mixture.z_short;
+                p.mixture.z_short = z;
             }
             let g = ScanGeometry::front_180(cfg.laser_beams);
             let fp = beam_model_fingerprint(&p, &g);

@@ -1,19 +1,26 @@
 //! A YAML document as a tree of values that remember where they were written (line and column), read with
-//! `serde-saphyr`, so that parameter-file errors can name the line of the key at fault.
+//! `serde-saphyr`, so that errors in map sidecars and parameter files can name the line of the key at fault.
 
 use serde::Deserialize;
 use serde::de::{self, Deserializer, MapAccess, SeqAccess, Visitor};
-use serde_saphyr::Spanned;
+/// A value with the locations where it was written, and a location (line and column, 1-based; 0 unknown).
+pub use serde_saphyr::{Location, Spanned};
 use std::fmt;
 
 /// One YAML value, scalars typed by the YAML 1.2 core schema; mappings keep their keys in file order.
 #[derive(Debug)]
-pub(crate) enum Node {
+pub enum Node {
+    /// A string.
     Str(String),
+    /// An integer.
     Int(i128),
+    /// A floating-point number.
     Float(f64),
+    /// A boolean.
     Bool(bool),
+    /// `null` or an empty value.
     Null,
+    /// A sequence.
     Seq(Vec<Spanned<Node>>),
     /// `(key, value)` pairs in file order; keys are written as text (a number key becomes its decimal form).
     Map(Vec<(Spanned<String>, Spanned<Node>)>),
@@ -21,7 +28,7 @@ pub(crate) enum Node {
 
 impl Node {
     /// A short description of the value's kind, for messages.
-    pub(crate) fn kind(&self) -> &'static str {
+    pub fn kind(&self) -> &'static str {
         match self {
             Node::Str(_) => "a string",
             Node::Int(_) => "an integer",
@@ -34,7 +41,7 @@ impl Node {
     }
 
     /// The value as a number (an int, a float, or a string holding one, as ROS's yaml-cpp reads them).
-    pub(crate) fn as_f64(&self) -> Option<f64> {
+    pub fn as_f64(&self) -> Option<f64> {
         match self {
             Node::Int(i) => Some(*i as f64),
             Node::Float(x) => Some(*x),
@@ -44,7 +51,7 @@ impl Node {
     }
 
     /// The value as a non-negative integer (a float with no fractional part is accepted: `1000.0`).
-    pub(crate) fn as_count(&self) -> Option<usize> {
+    pub fn as_count(&self) -> Option<usize> {
         match self {
             Node::Int(i) => usize::try_from(*i).ok(),
             Node::Float(x) if x.fract() == 0.0 && *x >= 0.0 && *x < 1e15 => Some(*x as usize),
@@ -54,7 +61,7 @@ impl Node {
     }
 
     /// The value as a boolean (YAML booleans, and `0`/`1`).
-    pub(crate) fn as_bool(&self) -> Option<bool> {
+    pub fn as_bool(&self) -> Option<bool> {
         match self {
             Node::Bool(b) => Some(*b),
             Node::Int(0) => Some(false),
@@ -69,7 +76,7 @@ impl Node {
     }
 
     /// The value as text (strings, and the text of scalars).
-    pub(crate) fn as_text(&self) -> Option<String> {
+    pub fn as_text(&self) -> Option<String> {
         match self {
             Node::Str(s) => Some(s.clone()),
             Node::Int(i) => Some(i.to_string()),
@@ -80,7 +87,7 @@ impl Node {
     }
 
     /// The value shown in a message: scalars as written, containers by kind.
-    pub(crate) fn shown(&self) -> String {
+    pub fn shown(&self) -> String {
         match self {
             Node::Str(s) => format!("{s:?}"),
             Node::Int(i) => i.to_string(),
@@ -91,7 +98,7 @@ impl Node {
     }
 
     /// The entry `key` of a mapping.
-    pub(crate) fn get(&self, key: &str) -> Option<&Spanned<Node>> {
+    pub fn get(&self, key: &str) -> Option<&Spanned<Node>> {
         match self {
             Node::Map(entries) => entries.iter().find(|(k, _)| k.value == key).map(|(_, v)| v),
             _ => None,
@@ -162,12 +169,12 @@ impl<'de> Deserialize<'de> for Node {
 }
 
 /// The 1-based line of a location, or `None` where the parser could not tell.
-pub(crate) fn line_of(loc: &serde_saphyr::Location) -> Option<u64> {
+pub fn line_of(loc: &serde_saphyr::Location) -> Option<u64> {
     (loc.line() > 0).then(|| loc.line())
 }
 
 /// Parses a YAML document into a [`Node`] tree; the error is `(line, message)`.
-pub(crate) fn parse(text: &str) -> Result<Spanned<Node>, (Option<u64>, String)> {
+pub fn parse(text: &str) -> Result<Spanned<Node>, (Option<u64>, String)> {
     if text.trim().is_empty() {
         return Ok(Spanned::new(
             Node::Map(Vec::new()),
