@@ -13,6 +13,7 @@
 //! - [`resample`](mod@resample): multinomial, systematic, stratified and residual resampling, in-place application of copy counts.
 //! - [`kld`]: the KLD-sampling bound and the normal quantile it needs; [`math`]: small numerical helpers.
 //! - [`estimate`]: weighted mean, covariance and the heaviest cluster's mean.
+//! - [`either`]: [`Either`], one of two models chosen at run time, as one model.
 //! - [`proposal`]: uniform-box and Gaussian proposals; [`toy`]: a linear-Gaussian system for tests and examples.
 //! - [`pipeline`]: the parts of a step (propagate, reweight, normalise), usable alone.
 //!
@@ -52,6 +53,7 @@
 //! assert!(estimate.mean.distance(&truth) < 0.3);
 //! ```
 
+pub mod either;
 pub mod estimate;
 pub mod filter;
 pub mod kld;
@@ -69,6 +71,7 @@ pub mod toy;
 pub use mcl_geometry::PoseBox;
 pub use mcl_geometry::{Pose2, wrap_angle};
 
+pub use either::Either;
 pub use estimate::{ClusterConfig, Estimate, Estimator, mean_and_covariance};
 pub use filter::{
     Algorithm, DualApproach, DualWeighting, FilterConfig, FilterParams, InitError, MemoryUse, NoDual, ParamsError,

@@ -37,6 +37,7 @@
 //! samplers refuse (training drops such tuples, a query proposes nothing).
 
 use crate::scan::RangeScan;
+use mcl_filter::Either;
 use mcl_filter::math::median_in_place;
 use mcl_geometry::{Fnv1a64, Point2};
 use serde::{Deserialize, Serialize};
@@ -88,6 +89,25 @@ impl<F: ScanFeatures + ?Sized> ScanFeatures for Box<F> {
     }
     fn fingerprint(&self) -> u64 {
         (**self).fingerprint()
+    }
+}
+
+/// One of two feature maps chosen at run time, as one feature map.
+impl<L: ScanFeatures, R: ScanFeatures> ScanFeatures for Either<L, R> {
+    fn dim(&self) -> usize {
+        self.either(|f| f.dim(), |f| f.dim())
+    }
+    fn names(&self) -> Vec<String> {
+        self.either(|f| f.names(), |f| f.names())
+    }
+    fn compute(&self, scan: &RangeScan, out: &mut [f64]) {
+        match self {
+            Either::Left(f) => f.compute(scan, out),
+            Either::Right(f) => f.compute(scan, out),
+        }
+    }
+    fn fingerprint(&self) -> u64 {
+        self.either(|f| f.fingerprint(), |f| f.fingerprint())
     }
 }
 

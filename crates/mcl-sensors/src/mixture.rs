@@ -115,6 +115,7 @@ pub(crate) fn check_unit_sum(fields: &'static str, weights: &[f64]) -> Result<()
 /// which each sensor's parameters give under their own key (`laser_max_range`, `sonar_max_range`) and
 /// [`MixtureParams::validate`] takes. Field names are those of nav2_amcl where the concept is the same.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MixtureParams {
     /// Weight of the correct-range Gaussian, `z_hit` (Probabilistic Robotics table 6.1; nav2_amcl `z_hit`).
     pub z_hit: f64,

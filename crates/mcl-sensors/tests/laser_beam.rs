@@ -387,14 +387,15 @@ fn invalid_parameters_are_errors_naming_the_field() {
 
 #[test]
 fn parameters_read_with_nav2_names() {
-    let json = r#"{"z_hit": 0.5, "z_short": 0.05, "z_max": 0.05, "z_rand": 0.4, "sigma_hit": 0.15,
-                   "lambda_short": 0.2, "laser_max_range": 30.0, "max_beams": 90,
-                   "backend": {"range_table": {"angle_bins": 720}}}"#;
+    let json = r#"{"mixture": {"z_hit": 0.5, "z_short": 0.05, "z_max": 0.05, "z_rand": 0.4, "sigma_hit": 0.15,
+                               "lambda_short": 0.2, "max_range_width": 0.1},
+                   "laser_max_range": 30.0, "max_beams": 90, "backend": {"range_table": {"angle_bins": 720}}}"#;
     let p: BeamModelParams = serde_json::from_str(json).unwrap();
     assert_eq!((p.mixture.z_hit, p.mixture.sigma_hit, p.max_beams, p.laser_max_range), (0.5, 0.15, 90, 30.0));
     assert_eq!(p.backend, RaycastBackend::RangeTable { angle_bins: 720 });
     assert_eq!(p.mixture.max_range_width, BeamModelParams::default().mixture.max_range_width);
     assert!(serde_json::from_str::<BeamModelParams>(r#"{"z_hitt": 0.5}"#).is_err());
+    assert!(serde_json::from_str::<BeamModelParams>(r#"{"mixture": {"z_hitt": 0.5}}"#).is_err());
     let back: BeamModelParams = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
     assert_eq!(back, p);
 }

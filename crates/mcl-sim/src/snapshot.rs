@@ -9,15 +9,15 @@
 //! `step-NNNN.png`, with `errors.csv` holding the position error after every step.
 
 use crate::experiments::common::{Csv, fmt};
-use crate::real::render::{Renderer, Scene, save_png};
+use crate::render::{Renderer, Scene, save_png};
 use crate::runner::point_hash;
-use crate::scenario::landmark::LandmarkConfig;
-use crate::scenario::map_world::{MapWorld, RunWorld, StartKind};
-use crate::scenario::{ceiling, range};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use mcl_filter::{Algorithm, DualSampler, FilterParams, ParticleSet, SensorModel, seeded_for};
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2};
+use mcl_scenarios::landmark::LandmarkConfig;
+use mcl_scenarios::map_world::{MapWorld, RunWorld, StartKind};
+use mcl_scenarios::{ceiling, range};
 use std::path::{Path, PathBuf};
 
 /// Which simulated scenario to draw.
@@ -114,8 +114,9 @@ pub fn run(args: &SnapshotArgs) -> Result<()> {
             let map = landmark_map(&cfg)?;
             let steps = chosen_steps(args.steps.as_deref(), world.readings.len())?;
             let mut drawer = Drawer::new(&map, args.size, &args.out, steps, &world.truth);
-            let errors =
-                cfg.run_filter_observed(&params, &world, filter_rng, &mut |t, set, est| drawer.observe(t, set, est))?;
+            let errors = cfg.run_filter_observed(&params, &world, filter_rng, &mut |t, set, est| {
+                drawer.observe_step(t, set, est)
+            })?;
             drawer.finish(&errors)?
         }
         SnapshotScenario::Laser | SnapshotScenario::Sonar => {
@@ -135,7 +136,7 @@ pub fn run(args: &SnapshotArgs) -> Result<()> {
             if let Some(s) = args.start {
                 cfg.run.start = s;
             }
-            let world = range::build(&cfg, &cache)?;
+            let world = crate::experiments::common::range_world(&cfg, &cache)?;
             let name = if sensor == range::RangeSensor::Laser { "laser" } else { "sonar" };
             draw_map_run(&world, &params, world_rng(name), filter_rng, args)?
         }
@@ -179,7 +180,8 @@ where
     let run: RunWorld<S::Reading> = world.simulate(&mut world_rng)?;
     let steps = chosen_steps(args.steps.as_deref(), run.readings.len())?;
     let mut drawer = Drawer::new(&world.map, args.size, &args.out, steps, &run.truth);
-    let errors = world.run_filter_observed(params, &run, filter_rng, &mut |t, set, est| drawer.observe(t, set, est))?;
+    let errors =
+        world.run_filter_observed(params, &run, filter_rng, &mut |t, set, est| drawer.observe_step(t, set, est))?;
     drawer.finish(&errors)
 }
 
@@ -236,6 +238,14 @@ struct Drawer<'a> {
     truth: &'a [Pose2],
     path: Vec<Point2>,
     written: usize,
+}
+
+impl Drawer<'_> {
+    /// [`Drawer::observe`] with its failure as a scenario error, so the scenario's run stops on it.
+    fn observe_step(&mut self, t: usize, set: &ParticleSet, est: Point2) -> mcl_scenarios::Result<()> {
+        self.observe(t, set, est)
+            .map_err(|e| mcl_scenarios::ScenarioError::Failed { what: format!("drawing step {t}"), source: e.into() })
+    }
 }
 
 impl<'a> Drawer<'a> {

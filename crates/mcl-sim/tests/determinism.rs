@@ -4,7 +4,7 @@
 //! output file compared byte for byte; of the manifest only the wall-clock fields may differ).
 
 use clap::Parser;
-use mcl_sim::real::cli::{LocalizeArgs, localize};
+use mcl_sim::commands::{LocalizeArgs, localize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;

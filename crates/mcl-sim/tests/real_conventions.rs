@@ -5,10 +5,10 @@
 //! (`MCL_DATA_DIR`, default `/work/shared/data`) and is skipped with a note without it.
 
 use mcl_geometry::Pose2;
+use mcl_localizer::inputs::{FrameSpec, read_log, read_map, read_reference};
+use mcl_localizer::laser::{ScanConversion, scan_fit};
 use mcl_logs::Trajectory;
-use mcl_sim::real::datasets::{data_dir, fixtures_dir};
-use mcl_sim::real::inputs::{FrameSpec, read_log, read_map, read_reference};
-use mcl_sim::real::laser::{ScanConversion, scan_fit};
+use mcl_sim::datasets::{data_dir, fixtures_dir};
 use std::path::Path;
 
 /// Mean scan fit (share of returns within 10 cm of an occupied cell) of the log's scans at the reference poses,

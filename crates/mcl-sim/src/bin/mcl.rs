@@ -27,11 +27,11 @@ enum Command {
         #[arg(long)]
         data: Option<std::path::PathBuf>,
     },
-    Localize(mcl_sim::real::cli::LocalizeArgs),
-    Evaluate(mcl_sim::real::cli::EvaluateArgs),
-    Map(mcl_sim::real::cli::MapArgs),
-    Tree(mcl_sim::real::cli::TreeArgs),
-    Render(mcl_sim::real::cli::RenderArgs),
+    Localize(mcl_sim::commands::LocalizeArgs),
+    Evaluate(mcl_sim::commands::EvaluateArgs),
+    Map(mcl_sim::commands::MapArgs),
+    Tree(mcl_sim::commands::TreeArgs),
+    Render(mcl_sim::commands::RenderArgs),
     /// Draw the particle set of one simulated run after chosen steps (the article's Figs. 4, 6, 11, 14): PNGs of
     /// the map or landmark arena, particles, estimate and true pose, and errors.csv.
     Snapshot(mcl_sim::snapshot::SnapshotArgs),
@@ -42,15 +42,15 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Experiment { name, args, data } => {
             if let Some(d) = data {
-                mcl_sim::real::datasets::set_data_dir(d);
+                mcl_sim::datasets::set_data_dir(d);
             }
             experiments::run(name, &args)
         }
-        Command::Localize(args) => mcl_sim::real::cli::localize(&args),
-        Command::Evaluate(args) => mcl_sim::real::cli::evaluate(&args).map(|_| ()),
-        Command::Map(args) => mcl_sim::real::cli::map(&args),
-        Command::Tree(args) => mcl_sim::real::cli::tree(&args),
-        Command::Render(args) => mcl_sim::real::cli::render(&args),
+        Command::Localize(args) => mcl_sim::commands::localize(&args),
+        Command::Evaluate(args) => mcl_sim::commands::evaluate(&args).map(|_| ()),
+        Command::Map(args) => mcl_sim::commands::map(&args),
+        Command::Tree(args) => mcl_sim::commands::tree(&args),
+        Command::Render(args) => mcl_sim::commands::render(&args),
         Command::Snapshot(args) => mcl_sim::snapshot::run(&args),
     };
     match result {

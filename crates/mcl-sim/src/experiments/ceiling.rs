@@ -5,9 +5,9 @@
 use super::ExperimentArgs;
 use super::kidnap::{KidnapSetup, run_kidnap};
 use crate::runner::point_hash;
-use crate::scenario::ceiling::{self, CeilingScenarioConfig};
 use anyhow::{Result, bail};
 use mcl_filter::seeded_for;
+use mcl_scenarios::ceiling::{self, CeilingScenarioConfig};
 
 /// Runs the ceiling experiment.
 pub fn run(args: &ExperimentArgs) -> Result<()> {
@@ -53,8 +53,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             cfg.camera.sigma,
             cfg.camera.z_occlusion * 100.0,
             match cfg.run.start {
-                crate::scenario::map_world::StartKind::Uniform => "uniform over the free space",
-                crate::scenario::map_world::StartKind::Known => "at its true pose",
+                mcl_scenarios::map_world::StartKind::Uniform => "uniform over the free space",
+                mcl_scenarios::map_world::StartKind::Known => "at its true pose",
             },
             jump_after as f64 * dt
         ),
@@ -70,6 +70,6 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     };
     run_kidnap(args, &setup, |params, key, r, master| {
         let w = world.simulate(&mut seeded_for(master, point_hash("world"), r))?;
-        world.run_filter(params, &w, seeded_for(master, point_hash(key), r))
+        Ok(world.run_filter(params, &w, seeded_for(master, point_hash(key), r))?)
     })
 }

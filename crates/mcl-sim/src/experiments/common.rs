@@ -50,7 +50,7 @@ pub struct ExperimentArgs {
     /// How the filters of the laser, sonar and ceiling scenarios start: `uniform` (global localisation, the
     /// default) or `known` (tracking from the true start pose)
     #[arg(long, value_enum)]
-    pub start: Option<crate::scenario::map_world::StartKind>,
+    pub start: Option<mcl_scenarios::map_world::StartKind>,
     /// Discard the results of an earlier run in the output folder instead of resuming from them
     #[arg(long)]
     pub fresh: bool,
@@ -213,6 +213,30 @@ pub fn checks_markdown(checks: &[Check]) -> String {
         let _ = writeln!(s, "- {} — {mark} ({})", c.what, c.detail);
     }
     s
+}
+
+/// Builds a laser or sonar world, saying on standard error whether its learned dual sampler was trained or read
+/// from the cache.
+pub fn range_world(
+    cfg: &mcl_scenarios::range::RangeScenarioConfig,
+    cache: &Path,
+) -> Result<mcl_scenarios::range::RangeWorld> {
+    let (world, report) = mcl_scenarios::range::build(cfg, cache)?;
+    if let Some(why) = &report.ignored_cache {
+        eprintln!("ignoring cached sampler {}: {why}", report.path.display());
+    }
+    if !report.from_cache {
+        eprintln!(
+            "trained the learned dual sampler for {} ({} synthetic scans) in {:.1} s: {} leaves, {:.1} MB, saved to {}",
+            cfg.map,
+            cfg.training_scans,
+            report.training_s,
+            report.leaves,
+            report.memory_bytes as f64 / 1e6,
+            report.path.display()
+        );
+    }
+    Ok(world)
 }
 
 /// Configures the global thread pool once (later calls keep the first setting).

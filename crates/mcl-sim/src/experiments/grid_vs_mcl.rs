@@ -14,12 +14,12 @@ use super::common::{
 use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
 use crate::runner::{self, Stopwatch, point_hash};
-use crate::scenario::map_world::{StartKind, odometry_model};
-use crate::scenario::range::{self, RangeScenarioConfig, RangeSensor, RangeWorld};
 use crate::stats::summarize;
 use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
 use mcl_markov::{MarkovGrid, MarkovParams, SelectiveUpdate};
+use mcl_scenarios::map_world::{StartKind, odometry_model};
+use mcl_scenarios::range::{RangeScenarioConfig, RangeSensor, RangeWorld};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -114,7 +114,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let dir = args.out_dir(NAME);
     prepare_out_dir(&dir, &config, args.fresh)?;
     let worlds: Vec<RangeWorld> =
-        scenarios.iter().map(|c| range::build(c, &args.cache_dir(NAME))).collect::<Result<_>>()?;
+        scenarios.iter().map(|c| super::common::range_world(c, &args.cache_dir(NAME))).collect::<Result<_>>()?;
 
     // Points: (sensor, method); grid points and MCL points have their own run counts.
     // `order` lists them as the tables show them: per sensor, grids from coarse to fine, then MCL by m.

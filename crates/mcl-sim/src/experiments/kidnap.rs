@@ -14,10 +14,10 @@ use super::common::{
 use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
 use crate::runner::{self, Stopwatch, point_hash};
-use crate::scenario::landmark::LandmarkConfig;
 use crate::stats::Summary;
 use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
+use mcl_scenarios::landmark::LandmarkConfig;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -109,7 +109,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     };
     run_kidnap(args, &setup, |params, key, r, master| {
         let world = scenario.simulate(&mut seeded_for(master, point_hash("world"), r))?;
-        scenario.run_filter(params, &world, seeded_for(master, point_hash(key), r))
+        Ok(scenario.run_filter(params, &world, seeded_for(master, point_hash(key), r))?)
     })
 }
 

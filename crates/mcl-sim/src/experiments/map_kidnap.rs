@@ -6,10 +6,10 @@
 use super::ExperimentArgs;
 use super::kidnap::{KidnapSetup, run_kidnap};
 use crate::runner::point_hash;
-use crate::scenario::map_world::StartKind;
-use crate::scenario::range::{self, RangeScenarioConfig, RangeSensor};
 use anyhow::{Result, bail};
 use mcl_filter::seeded_for;
+use mcl_scenarios::map_world::StartKind;
+use mcl_scenarios::range::{RangeScenarioConfig, RangeSensor};
 
 const STEPS: usize = 200;
 const KIDNAP_AFTER: usize = 100;
@@ -42,7 +42,7 @@ pub fn run(args: &ExperimentArgs, sensor: RangeSensor) -> Result<()> {
         cfg.table_bins = 90;
         cfg.route.waypoints = 6;
     }
-    let world = range::build(&cfg, &args.cache_dir(name))?;
+    let world = super::common::range_world(&cfg, &args.cache_dir(name))?;
     // Sensor resetting's thresholds on this sensor's likelihood scale: below the median log mean likelihood of a
     // localised filter by 2 … 160 nats.
     let localised = world.localised_log_likelihood(2, args.seed)?;
@@ -90,6 +90,6 @@ pub fn run(args: &ExperimentArgs, sensor: RangeSensor) -> Result<()> {
     };
     run_kidnap(args, &setup, |params, key, r, master| {
         let w = world.simulate(&mut seeded_for(master, point_hash("world"), r))?;
-        world.run_filter(params, &w, seeded_for(master, point_hash(key), r))
+        Ok(world.run_filter(params, &w, seeded_for(master, point_hash(key), r))?)
     })
 }

@@ -10,6 +10,7 @@ pub mod grid_vs_mcl;
 pub mod kidnap;
 pub mod map_kidnap;
 pub mod noise_sweep;
+pub mod real_data;
 pub mod real_global;
 pub mod real_kidnap;
 pub mod real_tracking;
@@ -76,8 +77,8 @@ pub fn run(name: ExperimentName, args: &ExperimentArgs) -> Result<()> {
         ExperimentName::NoiseSweep => noise_sweep::run(args),
         ExperimentName::Kidnap => kidnap::run(args),
         ExperimentName::SampleSize => sample_size::run(args),
-        ExperimentName::LaserKidnap => map_kidnap::run(args, crate::scenario::range::RangeSensor::Laser),
-        ExperimentName::SonarKidnap => map_kidnap::run(args, crate::scenario::range::RangeSensor::Sonar),
+        ExperimentName::LaserKidnap => map_kidnap::run(args, mcl_scenarios::range::RangeSensor::Laser),
+        ExperimentName::SonarKidnap => map_kidnap::run(args, mcl_scenarios::range::RangeSensor::Sonar),
         ExperimentName::Ceiling => ceiling::run(args),
         ExperimentName::GridVsMcl => grid_vs_mcl::run(args),
         ExperimentName::Timing => timing::run(args),

@@ -12,10 +12,10 @@ use super::common::{
 use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
 use crate::runner::{self, Stopwatch, point_hash};
-use crate::scenario::landmark::LandmarkConfig;
 use crate::stats::{Summary, summarize};
 use anyhow::{Context, Result, anyhow};
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
+use mcl_scenarios::landmark::LandmarkConfig;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

@@ -9,23 +9,23 @@
 //!
 //! The median time to converge is over the successful runs. Mixture-MCL's learned dual sampler is trained per map
 //! and cached under the output folder. Parameters: nav2_amcl's defaults (see
-//! [`crate::real::runs::experiment_params`]).
+//! [`crate::experiments::real_data::experiment_params`]).
 
 use super::common::{
     Check, Csv, ExperimentArgs, checks_markdown, finish_manifest, fmt, init_threads, prepare_out_dir, print_summary,
 };
 use super::real_tracking::label;
-use crate::output::atomic_write;
-use crate::plot::{LineChart, Series};
-use crate::real::datasets::{data_dir, dataset};
-use crate::real::dual::RealDual;
-use crate::real::localize::{Init, Localizer, RunOptions};
-use crate::real::runs::{
+use crate::datasets::{data_dir, dataset};
+use crate::experiments::real_data::{
     Prepared, errors_against, experiment_params, journal_get, journal_put, last_jump, median, settles_at,
 };
+use crate::output::atomic_write;
+use crate::plot::{LineChart, Series};
 use crate::runner::{self, Stopwatch, point_hash};
 use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::{Algorithm, seeded_for};
+use mcl_localizer::dual::RealDual;
+use mcl_localizer::localize::{Init, Localizer, RunOptions};
 use rand::Rng as _;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -54,7 +54,7 @@ struct Config {
     algorithms: Vec<String>,
     particles: Vec<usize>,
     training_scans: usize,
-    params: crate::real::params::LocalizationParams,
+    params: mcl_localizer::params::LocalizationParams,
     success_radius_m: f64,
     fit_success: f64,
     fit_tolerance_m: f64,
@@ -145,9 +145,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             seed: seeded_for(seed, point_hash(key), r).next_u64(),
             start_time: Some(start),
             odometry_errors: None,
-            progress: false,
         };
-        let out = localizer.run(&p.log, duals.get(name), &options, &mut |_| {})?;
+        let out = localizer.run(&p.log, duals.get(name), &options, &mut ())?;
         let fit = p.final_fit(&out.trajectory, FIT_SCANS, FIT_TOLERANCE).unwrap_or(f64::NAN);
         let (success, converge, final_error) = match &p.reference {
             Some(reference) => {

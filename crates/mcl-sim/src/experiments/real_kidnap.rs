@@ -11,16 +11,16 @@ use super::common::{
     Check, Csv, ExperimentArgs, checks_markdown, finish_manifest, fmt, init_threads, prepare_out_dir, print_summary,
 };
 use super::real_tracking::label;
+use crate::datasets::{data_dir, dataset};
+use crate::experiments::real_data::{Prepared, errors_against, experiment_params};
 use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
-use crate::real::datasets::{data_dir, dataset};
-use crate::real::dual::RealDual;
-use crate::real::localize::{Init, Localizer, OdometryErrors, RunOptions};
-use crate::real::runs::{Prepared, errors_against, experiment_params};
 use crate::runner::{self, Stopwatch, point_hash};
 use crate::stats::summarize;
 use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::{Algorithm, seeded_for};
+use mcl_localizer::dual::RealDual;
+use mcl_localizer::localize::{Init, Localizer, OdometryErrors, RunOptions};
 use mcl_logs::fraction_of_time_within;
 use rand::Rng as _;
 use serde::Serialize;
@@ -44,7 +44,7 @@ struct Config {
     algorithms: Vec<String>,
     particles: Vec<usize>,
     training_scans: usize,
-    params: crate::real::params::LocalizationParams,
+    params: mcl_localizer::params::LocalizationParams,
     odometry_errors: OdometryErrors,
     data: String,
     quick: bool,
@@ -124,9 +124,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
                 seed: seeded_for(seed, point_hash(&format!("errors/{name}")), r).next_u64(),
                 ..errors
             }),
-            progress: false,
         };
-        let out = localizer.run(&p.log, duals.get(name), &options, &mut |_| {})?;
+        let out = localizer.run(&p.log, duals.get(name), &options, &mut ())?;
         let reference = p.reference.as_ref().ok_or_else(|| anyhow!("{name}: no reference"))?;
         let e = errors_against(&out, reference, 0.05);
         let (ts, es): (Vec<f64>, Vec<f64>) = e.iter().copied().unzip();

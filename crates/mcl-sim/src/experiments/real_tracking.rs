@@ -10,22 +10,22 @@
 //!
 //! Mixture-MCL's learned dual sampler is trained within the experiment and cached under the output folder
 //! (`cache/`); the built Intel map is written to `maps/`. Parameters: nav2_amcl's defaults (see
-//! [`crate::real::runs::experiment_params`]); each run differs only in the filter's seed.
+//! [`crate::experiments::real_data::experiment_params`]); each run differs only in the filter's seed.
 
 use super::common::{
     Check, Csv, ExperimentArgs, checks_markdown, finish_manifest, fmt, init_threads, prepare_out_dir, print_summary,
 };
+use crate::datasets::{data_dir, dataset};
+use crate::experiments::real_data::{Prepared, errors_against, experiment_params, journal_get, journal_put};
 use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
-use crate::real::datasets::{data_dir, dataset};
-use crate::real::dual::RealDual;
-use crate::real::evaluate::{EvalSettings, evaluate_trajectory};
-use crate::real::localize::{Init, Localizer, RunOptions};
-use crate::real::runs::{Prepared, errors_against, experiment_params, journal_get, journal_put};
 use crate::runner::{self, Stopwatch, point_hash};
 use crate::stats::summarize;
 use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::{Algorithm, seeded_for};
+use mcl_localizer::dual::RealDual;
+use mcl_localizer::evaluate::{EvalSettings, evaluate_trajectory};
+use mcl_localizer::localize::{Init, Localizer, RunOptions};
 use rand::Rng as _;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -46,7 +46,7 @@ struct Config {
     algorithms: Vec<String>,
     particles: Vec<usize>,
     training_scans: usize,
-    params: crate::real::params::LocalizationParams,
+    params: mcl_localizer::params::LocalizationParams,
     data: String,
     quick: bool,
     seed: u64,
@@ -140,9 +140,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             seed: seeded_for(seed, point_hash(key), r).next_u64(),
             start_time: Some(t0 - 1e-6),
             odometry_errors: None,
-            progress: false,
         };
-        let out = localizer.run(&p.log, duals.get(name), &options, &mut |_| {})?;
+        let out = localizer.run(&p.log, duals.get(name), &options, &mut ())?;
         let reference = p.reference.as_ref().ok_or_else(|| anyhow!("{name}: no reference"))?;
         let report = evaluate_trajectory(&out.trajectory, reference, p.relations.as_deref(), &EvalSettings::default())
             .map_err(|e| anyhow!("{name}: {e}"))?;

@@ -11,10 +11,10 @@ use super::common::{
 use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
 use crate::runner::{self, Stopwatch, point_hash};
-use crate::scenario::landmark::LandmarkConfig;
 use crate::stats::Summary;
 use anyhow::{Context, Result, anyhow};
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
+use mcl_scenarios::landmark::LandmarkConfig;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -93,7 +93,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         let scenario = LandmarkConfig { noise, ..base.clone() };
         let world = scenario.simulate(&mut seeded_for(seed, point_hash(&format!("world/{noise}")), r))?;
         let params = FilterParams { algorithm: alg, particles: m, ..filter.clone() };
-        scenario.run_filter(&params, &world, seeded_for(seed, point_hash(k), r))
+        Ok(scenario.run_filter(&params, &world, seeded_for(seed, point_hash(k), r))?)
     })?;
     if args.shard.is_some() {
         eprintln!("{NAME}: shard done; run again without --shard once every shard has run to write the results");

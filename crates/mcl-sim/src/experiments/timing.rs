@@ -7,7 +7,7 @@
 //!
 //! Three scenarios, each with its own models: the landmark scenario (the article's robot simulation of Fig. 21,
 //! bearing camera, global localisation as in `noise-sweep`), and the office map with the 60-beam laser and with the
-//! 12-transducer sonar ring of [`crate::scenario::range`] (Fig. 22), tracking from the true start pose by default
+//! 12-transducer sonar ring of [`mcl_scenarios::range`] (Fig. 22), tracking from the true start pose by default
 //! (`--start`), each range sensor with both back-ends (`online` ray casting and the `table`). Every filter runs
 //! over one simulated run of its scenario; the first [`WARMUP`] updates are not timed, then each update's
 //! [`mcl_filter::StepTiming`] is recorded.
@@ -29,16 +29,16 @@ use super::common::{Check, Csv, ExperimentArgs, checks_markdown, finish_manifest
 use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
 use crate::runner::{Stopwatch, point_hash};
-use crate::scenario::landmark::LandmarkConfig;
-use crate::scenario::map_world::{StartKind, odometry_model};
-use crate::scenario::range::{self, RangeModel, RangeScenarioConfig, RangeSensor};
 use anyhow::{Context, Result, bail};
 use mcl_filter::{
-    Algorithm, BackwardMotion, DualSampler, FilterParams, MotionDensity, ParticleFilter, Proposal, SensorModel,
+    Algorithm, BackwardMotion, DualSampler, Either, FilterParams, MotionDensity, ParticleFilter, Proposal, SensorModel,
     StepContext, StepReport, UniformBox, seeded_for,
 };
 use mcl_geometry::Point2;
 use mcl_geometry::PoseBox;
+use mcl_scenarios::landmark::LandmarkConfig;
+use mcl_scenarios::map_world::{StartKind, odometry_model};
+use mcl_scenarios::range::{RangeModel, RangeScenarioConfig, RangeSensor};
 use mcl_sensors::{BearingCameraParams, BearingDualSampler, RaycastBackend};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -311,20 +311,22 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             RangeSensor::Laser => "laser",
             RangeSensor::Sonar => "sonar",
         };
-        let world = range::build(cfg, &args.cache_dir(NAME))?;
+        let world = super::common::range_world(cfg, &args.cache_dir(NAME))?;
         let run = world.simulate(&mut seeded_for(args.seed, point_hash(&format!("timing/{sensor_name}/world")), 0))?;
-        let online = match &world.sensor {
-            RangeModel::Laser(model, geometry) => RangeModel::Laser(
-                mcl_sensors::BeamModelParams { backend: RaycastBackend::Online, ..*model.params() }
-                    .validate(&world.map)
-                    .context("laser model, on line")?,
-                *geometry,
-            ),
-            RangeModel::Sonar(model) => RangeModel::Sonar(
-                mcl_sensors::SonarParams { backend: RaycastBackend::Online, ..*model.params() }
-                    .validate(&world.map)
-                    .context("sonar model, on line")?,
-            ),
+        let online = RangeModel {
+            model: match &world.sensor.model {
+                Either::Left(model) => Either::Left(
+                    mcl_sensors::BeamModelParams { backend: RaycastBackend::Online, ..*model.params() }
+                        .validate(&world.map)
+                        .context("laser model, on line")?,
+                ),
+                Either::Right(model) => Either::Right(
+                    mcl_sensors::SonarParams { backend: RaycastBackend::Online, ..*model.params() }
+                        .validate(&world.map)
+                        .context("sonar model, on line")?,
+                ),
+            },
+            geometry: world.sensor.geometry,
         };
         let motion = odometry_model(cfg.run.odometry_alphas)?;
         let models = Models { motion: &motion, dual: &world.dual, uniform: &world.uniform, root: world.root };

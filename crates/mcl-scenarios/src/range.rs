@@ -1,13 +1,13 @@
-//! The laser and sonar scenarios of SPEC §4: a robot on a route through a map (the built-in symmetric office by
+//! The laser and sonar scenarios: a robot on a route through a map (the built-in symmetric office by
 //! default, or any ROS map), a 60-beam laser or a 12-transducer sonar ring at noise level `p` (σ_hit = p · 1 m,
 //! random-reading rate p, max-range failure rate p/2), the filter using the same model with a precomputed range
 //! table, and a learned dual sampler (§5) trained off line on synthetic scans of the map and cached on disk.
 
-use super::map_world::{MapWorld, ReadingSimulator, RunConfig};
+use crate::error::{Context, Result, ScenarioError};
+use crate::map_world::{MapWorld, ReadingSimulator, RunConfig};
 use crate::route_plan::{RoutePlanConfig, plan_route};
-use anyhow::{Context, Result, bail};
 use mcl_density_tree::{LearnedSampler, LearnedSamplerBuilder};
-use mcl_filter::SensorModel;
+use mcl_filter::{Either, SensorModel};
 use mcl_geometry::OccupancyGrid;
 use mcl_sensors::learned::{beam_model_fingerprint, pose_bounds};
 use mcl_sensors::{
@@ -40,46 +40,15 @@ pub enum FeatureChoice {
 }
 
 /// Either feature map, so one sampler type serves both.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Features {
-    /// The article's features.
-    Article(ArticleFeatures),
-    /// The robust features.
-    Robust(RobustFeatures),
-}
-
-impl ScanFeatures for Features {
-    fn dim(&self) -> usize {
-        match self {
-            Features::Article(f) => f.dim(),
-            Features::Robust(f) => f.dim(),
-        }
-    }
-    fn names(&self) -> Vec<String> {
-        match self {
-            Features::Article(f) => f.names(),
-            Features::Robust(f) => f.names(),
-        }
-    }
-    fn compute(&self, scan: &RangeScan, out: &mut [f64]) {
-        match self {
-            Features::Article(f) => f.compute(scan, out),
-            Features::Robust(f) => f.compute(scan, out),
-        }
-    }
-    fn fingerprint(&self) -> u64 {
-        match self {
-            Features::Article(f) => f.fingerprint(),
-            Features::Robust(f) => f.fingerprint(),
-        }
-    }
-}
+pub type Features = Either<ArticleFeatures, RobustFeatures>;
 
 impl FeatureChoice {
     fn features(self) -> Result<Features> {
         Ok(match self {
-            FeatureChoice::Article => Features::Article(ArticleFeatures),
-            FeatureChoice::Robust => Features::Robust(RobustFeatureConfig::default().validate()?),
+            FeatureChoice::Article => Either::Left(ArticleFeatures),
+            FeatureChoice::Robust => {
+                Either::Right(RobustFeatureConfig::default().validate().context("robust feature configuration")?)
+            }
         })
     }
 }
@@ -144,48 +113,34 @@ pub fn load_map(name: &str) -> Result<OccupancyGrid> {
     Ok(map)
 }
 
-/// A range sensor model of either kind behind one type, so one world type serves both scenarios.
-pub enum RangeModel {
-    /// The laser beam model.
-    Laser(BeamModel, ScanGeometry),
-    /// The sonar ring.
-    Sonar(SonarModel),
-}
-
-/// The prepared reading of either model.
-pub enum PreparedRange {
-    /// Laser.
-    Laser(<BeamModel as SensorModel>::Prepared),
-    /// Sonar.
-    Sonar(<SonarModel as SensorModel>::Prepared),
+/// The range sensor of a scenario: the laser beam model (with the geometry of its simulated scans) or the sonar
+/// ring, behind one type, so one world type serves both scenarios.
+pub struct RangeModel {
+    /// The model the filter weights with.
+    pub model: Either<BeamModel, SonarModel>,
+    /// The beams of simulated laser scans (unused for the sonar, whose ring is part of its model).
+    pub geometry: ScanGeometry,
 }
 
 impl SensorModel for RangeModel {
     type Reading = RangeScan;
-    type Prepared = PreparedRange;
+    type Prepared = <Either<BeamModel, SonarModel> as SensorModel>::Prepared;
 
-    fn prepare(&self, reading: &RangeScan) -> PreparedRange {
-        match self {
-            RangeModel::Laser(m, _) => PreparedRange::Laser(m.prepare(reading)),
-            RangeModel::Sonar(m) => PreparedRange::Sonar(m.prepare(reading)),
-        }
+    fn prepare(&self, reading: &RangeScan) -> Self::Prepared {
+        self.model.prepare(reading)
     }
 
-    fn log_likelihoods(&self, prepared: &PreparedRange, poses: mcl_filter::Poses<'_>, out: &mut [f64]) {
-        match (self, prepared) {
-            (RangeModel::Laser(m, _), PreparedRange::Laser(p)) => m.log_likelihoods(p, poses, out),
-            (RangeModel::Sonar(m), PreparedRange::Sonar(p)) => m.log_likelihoods(p, poses, out),
-            // A reading prepared by the other kind of model carries no information for this one.
-            _ => out.iter_mut().for_each(|o| *o = 0.0),
-        }
+    fn log_likelihoods(&self, prepared: &Self::Prepared, poses: mcl_filter::Poses<'_>, out: &mut [f64]) {
+        self.model.log_likelihoods(prepared, poses, out)
     }
 }
 
 impl RangeModel {
-    fn simulate(&self, pose: &mcl_geometry::Pose2, rng: &mut mcl_filter::Rng) -> RangeScan {
-        match self {
-            RangeModel::Laser(m, g) => m.simulate(pose, g, rng),
-            RangeModel::Sonar(m) => m.simulate(pose, rng),
+    /// A simulated reading at `pose`, `o ~ p(o | x)`.
+    pub fn simulate(&self, pose: &mcl_geometry::Pose2, rng: &mut mcl_filter::Rng) -> RangeScan {
+        match &self.model {
+            Either::Left(m) => m.simulate(pose, &self.geometry, rng),
+            Either::Right(m) => m.simulate(pose, rng),
         }
     }
 }
@@ -208,25 +163,27 @@ fn models(cfg: &RangeScenarioConfig, map: &OccupancyGrid, z_short: Option<f64>) 
                 p.mixture.z_hit -= z - p.mixture.z_short;
                 p.mixture.z_short = z;
             }
-            let g = ScanGeometry::front_180(cfg.laser_beams);
-            let fp = beam_model_fingerprint(&p, &g);
-            Ok((RangeModel::Laser(p.validate(map).context("laser model")?, g), fp))
+            let geometry = ScanGeometry::front_180(cfg.laser_beams);
+            let fp = beam_model_fingerprint(&p, &geometry);
+            Ok((RangeModel { model: Either::Left(p.validate(map).context("laser model")?), geometry }, fp))
         }
         RangeSensor::Sonar => {
             let mut p = SonarParams::at_noise_level(cfg.noise);
             p.backend = RaycastBackend::RangeTable { angle_bins: cfg.table_bins };
             let mut h = mcl_geometry::Fnv1a64::new();
-            h.write(serde_json::to_string(&p)?.as_bytes());
-            Ok((RangeModel::Sonar(p.validate(map).context("sonar model")?), h.finish()))
+            h.write(serde_json::to_string(&p).context("sonar parameters")?.as_bytes());
+            let model = Either::Right(p.validate(map).context("sonar model")?);
+            Ok((RangeModel { model, geometry: ScanGeometry::front_180(cfg.laser_beams) }, h.finish()))
         }
     }
 }
 
 /// Builds the world of a laser or sonar scenario; the learned dual sampler is loaded from `cache_dir` when a
-/// sampler for the same map, sensor, features and training exists there, and trained (and saved) otherwise.
-pub fn build(cfg: &RangeScenarioConfig, cache_dir: &Path) -> Result<RangeWorld> {
+/// sampler for the same map, sensor, features and training exists there, and trained (and saved) otherwise. The
+/// report says which.
+pub fn build(cfg: &RangeScenarioConfig, cache_dir: &Path) -> Result<(RangeWorld, SamplerReport)> {
     if !(cfg.noise > 0.0 && cfg.noise < 1.0) {
-        bail!("noise level {} is not a fraction in (0, 1)", cfg.noise);
+        return Err(ScenarioError::Invalid(format!("noise level {} is not a fraction in (0, 1)", cfg.noise)));
     }
     let map = load_map(&cfg.map)?;
     let route = plan_route(&map, &cfg.route).with_context(|| format!("planning a route through {}", cfg.map))?;
@@ -236,12 +193,29 @@ pub fn build(cfg: &RangeScenarioConfig, cache_dir: &Path) -> Result<RangeWorld> 
         _ => None,
     };
     let features = cfg.features.features()?;
-    let dual = learned_dual(cfg, &map, &sensor, sensor_fp, &features, cache_dir)?;
+    let (dual, report) = learned_dual(cfg, &map, &sensor, sensor_fp, &features, cache_dir)?;
     let uniform = FreeSpaceUniform::new(&map).context("uniform proposal over the free space")?;
     let root = pose_bounds(&map);
     let sim_model = Arc::new(simulated.unwrap_or(models(cfg, &map, None)?.0));
     let simulate_reading: ReadingSimulator<RangeScan> = Box::new(move |x, rng| sim_model.simulate(x, rng));
-    Ok(MapWorld { map, route, run: cfg.run.clone(), sensor, dual, uniform, root, simulate_reading })
+    Ok((MapWorld { map, route, run: cfg.run.clone(), sensor, dual, uniform, root, simulate_reading }, report))
+}
+
+/// Where a scenario's learned dual sampler came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SamplerReport {
+    /// The cache file.
+    pub path: PathBuf,
+    /// Whether it was read from the cache (else trained and saved there).
+    pub from_cache: bool,
+    /// Why an existing cache file was not used, if one was there.
+    pub ignored_cache: Option<String>,
+    /// Seconds spent training (0 when read from the cache).
+    pub training_s: f64,
+    /// Leaves of the sampler's trees.
+    pub leaves: usize,
+    /// Heap bytes of the sampler.
+    pub memory_bytes: usize,
 }
 
 fn cache_path(
@@ -267,33 +241,43 @@ fn learned_dual(
     sensor_fp: u64,
     features: &Features,
     cache_dir: &Path,
-) -> Result<RangeDual> {
+) -> Result<(RangeDual, SamplerReport)> {
     let path = cache_path(cfg, map, sensor_fp, features, cache_dir);
+    let report = |dual: &RangeDual, from_cache, ignored_cache, training_s| SamplerReport {
+        path: path.clone(),
+        from_cache,
+        ignored_cache,
+        training_s,
+        leaves: dual.sampler().stats().leaf_count,
+        memory_bytes: dual.sampler().memory_bytes(),
+    };
+    let mut ignored = None;
     if path.exists() {
         match RangeDual::load_from_path(&path, features.clone(), sensor_fp, map) {
-            Ok(d) => return Ok(d),
-            Err(e) => eprintln!("ignoring cached sampler {}: {e}", path.display()),
+            Ok(d) => {
+                let r = report(&d, true, None, 0.0);
+                return Ok((d, r));
+            }
+            Err(e) => ignored = Some(e.to_string()),
         }
     }
     let t = std::time::Instant::now();
-    eprintln!("training the learned dual sampler for {} ({} synthetic scans)…", cfg.map, cfg.training_scans);
-    let free = free_space_of(map)?;
+    let free = free_space_of(map).context("free space of the map")?;
     let training = SyntheticConfig { scans: cfg.training_scans, seed: cfg.training_seed };
-    let set = synthetic_training_set(features, &free, |x, rng| sensor.simulate(x, rng), &training)?;
+    let set = synthetic_training_set(features, &free, |x, rng| sensor.simulate(x, rng), &training)
+        .context("synthetic training scans")?;
     let config = recommended_grid_config(pose_bounds(map), features.dim(), set.len());
-    let mut builder = LearnedSamplerBuilder::new(config)?.with_support(free)?;
-    set.add_to(&mut builder)?;
-    let dual = RangeDual::new(features.clone(), builder.build()?, sensor_fp)?;
+    let sampler = (|| {
+        let mut builder = LearnedSamplerBuilder::new(config)?.with_support(free)?;
+        set.add_to(&mut builder)?;
+        builder.build()
+    })()
+    .context("building the learned dual sampler")?;
+    let dual = RangeDual::new(features.clone(), sampler, sensor_fp).context("learned dual sampler")?;
     std::fs::create_dir_all(cache_dir).with_context(|| format!("creating {}", cache_dir.display()))?;
     let mut bytes = Vec::new();
-    dual.save(&mut bytes, map)?;
+    dual.save(&mut bytes, map).context("encoding the learned dual sampler")?;
     mcl_maps::atomic_write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
-    eprintln!(
-        "trained in {:.1} s: {} leaves, {:.1} MB, saved to {}",
-        t.elapsed().as_secs_f64(),
-        dual.sampler().stats().leaf_count,
-        dual.sampler().memory_bytes() as f64 / 1e6,
-        path.display()
-    );
-    Ok(dual)
+    let r = report(&dual, false, ignored, t.elapsed().as_secs_f64());
+    Ok((dual, r))
 }

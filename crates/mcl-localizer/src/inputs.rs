@@ -3,10 +3,10 @@
 //! files, or a corrected CARMEN log), frame transforms and initial-pose specifications. Every error names the file
 //! and, where the readers know it, the line.
 
-use anyhow::{Context, Result, anyhow, bail};
+use crate::error::{Error, Result};
 use mcl_geometry::{OccupancyGrid, Pose2};
 use mcl_logs::{
-    CarmenConfig, CmuConfig, Log, LogError, Trajectory, maybe_gunzip, parse_join_table, parse_trajectory, parse_tum,
+    CarmenConfig, CmuConfig, Log, Trajectory, maybe_gunzip, parse_join_table, parse_trajectory, parse_tum,
     read_carmen_file, read_cmu_file, read_map_alignments_file,
 };
 use std::io::{BufRead, BufReader, Read};
@@ -14,7 +14,8 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 /// A log file format.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum LogFormat {
     /// CARMEN text log (`FLASER`, `ROBOTLASER1`, `ODOM`, `PARAM` lines), plain or gzip.
     Carmen,
@@ -22,13 +23,35 @@ pub enum LogFormat {
     Cmu,
 }
 
+impl LogFormat {
+    /// The name used on command lines (`carmen`, `cmu`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            LogFormat::Carmen => "carmen",
+            LogFormat::Cmu => "cmu",
+        }
+    }
+}
+
+impl FromStr for LogFormat {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "carmen" => Ok(LogFormat::Carmen),
+            "cmu" => Ok(LogFormat::Cmu),
+            other => Err(format!("unknown log format `{other}` (expected carmen or cmu)")),
+        }
+    }
+}
+
 /// The first lines of a file, decompressed if it is gzip.
 fn head_lines(path: &Path, max_lines: usize) -> Result<Vec<String>> {
-    let file = std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
-    let reader = maybe_gunzip(BufReader::new(file)).with_context(|| format!("{}: cannot read", path.display()))?;
+    let io = |action| move |source| Error::Io { path: path.to_path_buf(), action, source };
+    let file = std::fs::File::open(path).map_err(io("open"))?;
+    let reader = maybe_gunzip(BufReader::new(file)).map_err(io("read"))?;
     let mut out = Vec::new();
     for line in reader.take(1 << 20).split(b'\n') {
-        let line = line.with_context(|| format!("{}: cannot read", path.display()))?;
+        let line = line.map_err(io("read"))?;
         out.push(String::from_utf8_lossy(&line).into_owned());
         if out.len() >= max_lines {
             break;
@@ -71,18 +94,21 @@ pub fn sniff_log_format(path: &Path) -> Result<LogFormat> {
         if CARMEN_MESSAGES.contains(&first) {
             return Ok(LogFormat::Carmen);
         }
-        bail!(
-            "{}:{}: cannot tell the log format from `{}` (expected a CARMEN message such as FLASER or ODOM, or a CMU \
-             O/L record); give --format",
-            path.display(),
-            i + 1,
-            first.chars().take(40).collect::<String>()
-        );
+        return Err(Error::input(
+            path,
+            format!(
+                "{}: cannot tell the log format from `{}` (expected a CARMEN message such as FLASER or ODOM, or a \
+                 CMU O/L record); give --format",
+                i + 1,
+                first.chars().take(40).collect::<String>()
+            ),
+        ));
     }
-    bail!("{}: no log message in the first lines (empty file?)", path.display())
+    Err(Error::input(path, "no log message in the first lines (empty file?)"))
 }
 
-/// Reads a log (format sniffed when `format` is `None`) and checks that it has laser scans.
+/// Reads a log (format sniffed when `format` is `None`) and checks that it has laser scans. Timestamps that go
+/// back are kept in file order; [`time_order_warning`] describes them.
 pub fn read_log(path: &Path, format: Option<LogFormat>) -> Result<(Log, LogFormat)> {
     let format = match format {
         Some(f) => f,
@@ -91,19 +117,17 @@ pub fn read_log(path: &Path, format: Option<LogFormat>) -> Result<(Log, LogForma
     let log = match format {
         LogFormat::Carmen => read_carmen_file(path, &CarmenConfig::default()),
         LogFormat::Cmu => read_cmu_file(path, &CmuConfig::default()),
-    }
-    .map_err(|e: LogError| anyhow!("{e}"))?;
+    }?;
     if log.summary.n_laser == 0 {
         let skipped: Vec<String> = log.summary.skipped.iter().map(|(k, v)| format!("{v} {k}")).collect();
-        bail!(
-            "{}: no laser scans in {} lines (skipped: {})",
-            path.display(),
-            log.summary.n_lines,
-            if skipped.is_empty() { "none".to_string() } else { skipped.join(", ") }
-        );
-    }
-    if let Some(w) = time_order_warning(path, &log) {
-        eprintln!("{w}");
+        return Err(Error::input(
+            path,
+            format!(
+                "no laser scans in {} lines (skipped: {})",
+                log.summary.n_lines,
+                if skipped.is_empty() { "none".to_string() } else { skipped.join(", ") }
+            ),
+        ));
     }
     Ok((log, format))
 }
@@ -140,13 +164,13 @@ pub fn read_map(path: &Path) -> Result<LoadedMap> {
     let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let lower = file_name.to_ascii_lowercase();
     let grid = if lower.ends_with(".yaml") || lower.ends_with(".yml") {
-        mcl_maps::load_ros_map(path).map_err(|e| anyhow!("{e}"))?.grid
+        mcl_maps::load_ros_map(path)?.grid
     } else if lower.ends_with(".dat") || lower.ends_with(".dat.gz") {
-        mcl_maps::load_cmu_map(path).map_err(|e| anyhow!("{e}"))?.grid
+        mcl_maps::load_cmu_map(path)?.grid
     } else {
-        bail!("{}: unknown map format (expected a ROS map .yaml or a CMU map .dat / .dat.gz)", path.display());
+        return Err(Error::input(path, "unknown map format (expected a ROS map .yaml or a CMU map .dat / .dat.gz)"));
     };
-    mcl_maps::require_free_space(&grid).map_err(|e| anyhow!("{}", e.in_file(path)))?;
+    mcl_maps::require_free_space(&grid).map_err(|e| e.in_file(path))?;
     let name = ["gz", "yaml", "yml", "dat"]
         .iter()
         .fold(file_name.clone(), |n, ext| n.strip_suffix(&format!(".{ext}")).map(str::to_string).unwrap_or(n));
@@ -162,25 +186,25 @@ pub fn read_reference(path: &Path) -> Result<Trajectory> {
         .iter()
         .map(|l| l.trim())
         .find(|l| !l.is_empty() && !l.starts_with('#'))
-        .ok_or_else(|| anyhow!("{}: no data line", path.display()))?
+        .ok_or_else(|| Error::input(path, "no data line"))?
         .to_string();
     let tokens: Vec<&str> = first.split_whitespace().collect();
     let name = path.display().to_string();
-    let err = |e: LogError| anyhow!("{e}");
     if tokens[0].chars().next().is_some_and(|c| c.is_ascii_alphabetic()) {
         let (log, _) = read_log(path, None)?;
         return Ok(Trajectory::from_poses(log.scans().map(|s| (s.timestamp, s.odom_pose))));
     }
     let open = || -> Result<Box<dyn BufRead>> {
-        let f = std::fs::File::open(path).with_context(|| format!("{name}: cannot open"))?;
-        maybe_gunzip(BufReader::new(f)).with_context(|| format!("{name}: cannot read"))
+        let io = |action| move |source| Error::Io { path: path.to_path_buf(), action, source };
+        let f = std::fs::File::open(path).map_err(io("open"))?;
+        maybe_gunzip(BufReader::new(f)).map_err(io("read"))
     };
-    match tokens.len() {
-        7 => Ok(parse_join_table(open()?, &name).map_err(err)?.corrected()),
-        8 if tokens[0].parse::<u64>().is_ok() => Ok(parse_join_table(open()?, &name).map_err(err)?.corrected()),
-        8 => parse_tum(open()?, &name).map_err(err),
-        _ => parse_trajectory(open()?, &name).map_err(err),
-    }
+    Ok(match tokens.len() {
+        7 => parse_join_table(open()?, &name)?.corrected(),
+        8 if tokens[0].parse::<u64>().is_ok() => parse_join_table(open()?, &name)?.corrected(),
+        8 => parse_tum(open()?, &name)?,
+        _ => parse_trajectory(open()?, &name)?,
+    })
 }
 
 /// A rigid transform between frames, as given on the command line.
@@ -242,10 +266,10 @@ impl FrameSpec {
             FrameSpec::BestFit => None,
             FrameSpec::Transform(t) => Some(*t),
             FrameSpec::MapAlignment { file, name } => {
-                let all = read_map_alignments_file(file).map_err(|e| anyhow!("{e}"))?;
+                let all = read_map_alignments_file(file)?;
                 let a = all.iter().find(|a| a.is_for(name)).ok_or_else(|| {
                     let names: Vec<&str> = all.iter().map(|a| a.map.as_str()).collect();
-                    anyhow!("{}: no alignment for map `{name}` (it has {})", file.display(), names.join(", "))
+                    Error::input(file, format!("no alignment for map `{name}` (it has {})", names.join(", ")))
                 })?;
                 Some(a.map_from_log())
             }

@@ -13,11 +13,10 @@
 //! step is followed by a random rigid jump, so the filter's belief is carried away from the true pose; all later
 //! odometry is consistent with the jumped pose.
 
-use super::dual::RealDual;
-use super::laser::{LaserModel, ScanConversion};
-use super::params::{EstimateKind, LocalizationParams, ParamsError};
-use anyhow::{Context, Result, anyhow};
-use indicatif::{ProgressBar, ProgressStyle};
+use crate::dual::RealDual;
+use crate::error::{Error, Result};
+use crate::laser::{LaserModel, ScanConversion, laser_model};
+use crate::params::{EstimateKind, LocalizationParams, ParamsError};
 use mcl_filter::{
     DualSampler, Estimate, Estimator, FilterConfig, ParticleFilter, ParticleSet, StepContext, StepReport, seeded,
 };
@@ -71,13 +70,29 @@ pub struct RunOptions {
     pub start_time: Option<f64>,
     /// Injected odometry errors, if any.
     pub odometry_errors: Option<OdometryErrors>,
-    /// Show a progress bar on standard error.
-    pub progress: bool,
 }
 
 impl Default for RunOptions {
     fn default() -> Self {
-        Self { init: Init::Uniform, seed: 1, start_time: None, odometry_errors: None, progress: false }
+        Self { init: Init::Uniform, seed: 1, start_time: None, odometry_errors: None }
+    }
+}
+
+/// What a replay tells its caller while it runs: every filter update (for pictures) and its progress through the
+/// log (for a progress display). Both methods do nothing by default; `()` observes nothing, and a closure
+/// `FnMut(&UpdateView)` observes the updates.
+pub trait RunObserver {
+    /// Called after every filter update.
+    fn update(&mut self, _view: &UpdateView<'_>) {}
+    /// Called after every replayed scan with the number of scans done and the number to replay.
+    fn progress(&mut self, _done: usize, _total: usize) {}
+}
+
+impl RunObserver for () {}
+
+impl<F: FnMut(&UpdateView<'_>)> RunObserver for F {
+    fn update(&mut self, view: &UpdateView<'_>) {
+        self(view)
     }
 }
 
@@ -144,11 +159,11 @@ impl Localizer {
             file: String::new(),
             line: None,
             key: Some(key.to_string()),
-            kind: super::params::ParamsErrorKind::Range { value: String::new(), expected },
+            kind: crate::params::ParamsErrorKind::Range { value: String::new(), expected },
         };
         let config = params.filter_params().validate().map_err(|e| range("algorithm", e.to_string()))?;
         let motion = params.motion.validate().map_err(|e| range(e.field(), e.to_string()))?;
-        let laser = LaserModel::new(params, map, log_max_range)?;
+        let laser = laser_model(params, map, log_max_range)?;
         let uniform = FreeSpaceUniform::new(map).map_err(|e| range("map", e.to_string()))?;
         Ok(Self {
             params: params.clone(),
@@ -182,21 +197,21 @@ impl Localizer {
     }
 
     /// Replays `log` (module documentation). `dual` is required by the dual, mixture and sensor-resetting
-    /// algorithms. `observer` is called after every filter update.
+    /// algorithms. `observer` sees every filter update and the progress through the log.
     pub fn run(
         &self,
         log: &Log,
         dual: Option<&RealDual>,
         options: &RunOptions,
-        observer: &mut dyn FnMut(&UpdateView<'_>),
+        observer: &mut dyn RunObserver,
     ) -> Result<RunOutput> {
         let ctx = StepContext::new(&self.motion, &self.laser, &self.uniform, self.root);
         match dual {
             Some(d) => self.run_with(log, &ctx.with_dual(d), options, observer),
-            None if self.needs_dual() => Err(anyhow!(
+            None if self.needs_dual() => Err(Error::Run(format!(
                 "algorithm `{}` needs a learned dual sampler (train one with `mcl tree`, pass it with --tree)",
                 self.config.algorithm()
-            )),
+            ))),
             None => self.run_with(log, &ctx, options, observer),
         }
     }
@@ -206,7 +221,7 @@ impl Localizer {
         log: &Log,
         ctx: &StepContext<'_, OdometryModel, LaserModel, D, FreeSpaceUniform>,
         options: &RunOptions,
-        observer: &mut dyn FnMut(&UpdateView<'_>),
+        observer: &mut dyn RunObserver,
     ) -> Result<RunOutput>
     where
         D: DualSampler<Reading = RangeScan>,
@@ -216,33 +231,19 @@ impl Localizer {
         match options.init {
             Init::Known(pose) => filter
                 .init_gaussian(pose, self.params.initial_std_xy, self.params.initial_std_theta_deg.to_radians())
-                .context("initial pose")?,
+                .map_err(|e| Error::Run(format!("initial pose: {e}")))?,
             Init::Uniform => filter.init_from_proposal(&self.uniform),
         }
         let mut estimator = Estimator::default();
         let mut error_rng = options.odometry_errors.map(|e| seeded(e.seed));
         let steps: Vec<_> =
             log.steps().filter(|s| options.start_time.is_none_or(|t0| s.scan.timestamp >= t0)).collect();
-        let bar = if options.progress && steps.len() > 50 {
-            let b = ProgressBar::new(steps.len() as u64);
-            b.set_style(
-                ProgressStyle::with_template(
-                    "{msg} [{bar:40}] {pos}/{len} scans, {elapsed_precise} elapsed, eta {eta}",
-                )
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-            );
-            b.set_message("localize");
-            b
-        } else {
-            ProgressBar::hidden()
-        };
         let mut out = RunOutput::default();
         // Odometry as the filter sees it (with injected errors), at the previous scan and at the last update.
         let mut seen_prev: Option<Pose2> = None;
         let mut true_prev: Option<Pose2> = None;
         let mut last_update: Option<(Pose2, Pose2, FilterStats)> = None; // (odometry, estimate, stats)
-        for step in &steps {
+        for (done, step) in steps.iter().enumerate() {
             let scan_odom = step.scan.odom_pose;
             // The odometry the filter reads: the previous reading plus this step's true relative motion, plus a
             // jump when an error is injected.
@@ -281,8 +282,10 @@ impl Localizer {
                 let from = last_update.as_ref().map_or(seen, |(o, _, _)| *o);
                 let scan = self.conversion.convert(step.scan);
                 let t_step = Instant::now();
-                let report = filter.step(ctx, &Odometry::new(from, seen), &scan).with_context(|| {
-                    format!("filter update at scan {} (t = {})", step.scan_idx, step.scan.timestamp)
+                let report = filter.step(ctx, &Odometry::new(from, seen), &scan).map_err(|source| Error::Step {
+                    scan: step.scan_idx,
+                    timestamp: step.scan.timestamp,
+                    source,
                 })?;
                 out.filter_seconds += t_step.elapsed().as_secs_f64();
                 out.n_updates += 1;
@@ -290,7 +293,7 @@ impl Localizer {
                 out.n_degenerate += usize::from(report.degenerate);
                 let est: Estimate = estimator
                     .estimate(filter.particles())
-                    .ok_or_else(|| anyhow!("the filter has no particles after scan {}", step.scan_idx))?;
+                    .ok_or_else(|| Error::Run(format!("the filter has no particles after scan {}", step.scan_idx)))?;
                 let pose = match self.params.estimate {
                     EstimateKind::Cluster => est.cluster_mean,
                     EstimateKind::Mean => est.mean,
@@ -299,15 +302,11 @@ impl Localizer {
                 // overflows the motion noise): refuse to report a NaN pose as an answer.
                 if !pose.is_finite() {
                     let m = from.between(&seen);
-                    return Err(anyhow!(
+                    return Err(Error::Run(format!(
                         "filter update at scan {} (t = {}): the estimate is not finite; the odometry motion since the \
                          last update is ({:e} m, {:e} m, {} rad) (corrupt odometry poses in the log?)",
-                        step.scan_idx,
-                        step.scan.timestamp,
-                        m.x,
-                        m.y,
-                        m.theta
-                    ));
+                        step.scan_idx, step.scan.timestamp, m.x, m.y, m.theta
+                    )));
                 }
                 let c = est.covariance;
                 let stats = FilterStats {
@@ -322,7 +321,7 @@ impl Localizer {
                         tt: c[2][2],
                     }),
                 };
-                observer(&UpdateView {
+                observer.update(&UpdateView {
                     scan_idx: step.scan_idx,
                     timestamp: step.scan.timestamp,
                     scan: &scan,
@@ -341,11 +340,10 @@ impl Localizer {
                     stats: Some(*stats),
                 });
             }
-            bar.inc(1);
+            observer.progress(done + 1, steps.len());
         }
-        bar.finish_and_clear();
         if steps.is_empty() {
-            return Err(anyhow!("no scan to replay (all scans are before the start time?)"));
+            return Err(Error::Run("no scan to replay (all scans are before the start time?)".into()));
         }
         out.seconds = t0.elapsed().as_secs_f64();
         Ok(out)

@@ -10,8 +10,8 @@
 //! along it. The error is the distance between the weighted-mean position of the particles and the true position,
 //! in centimetres.
 
+use crate::error::{Context, Result};
 use crate::robot::{Robot, Route};
-use anyhow::{Context, Result};
 use mcl_filter::{FilterParams, ParticleFilter, ParticleSet, Rng, StepContext, UniformBox};
 use mcl_geometry::PoseBox;
 use mcl_geometry::{Point2, Pose2};

@@ -1,4 +1,4 @@
-//! Scenarios on a map (SPEC §4 "laser", "sonar", "ceiling"): a robot on a route planned through the map's free
+//! Scenarios on a map (laser, sonar, ceiling camera): a robot on a route planned through the map's free
 //! space, a laser, sonar ring or ceiling camera, learned or exact dual samplers, global localisation from uniform
 //! over the free space, kidnapping and injected odometry jumps.
 //!
@@ -7,8 +7,8 @@
 //! ([`MapWorld::simulate`]) and a filter then runs over the recorded world ([`MapWorld::run_filter`]), so every
 //! algorithm sees the same worlds.
 
+use crate::error::{Context, Result};
 use crate::robot::{Robot, Route};
-use anyhow::{Context, Result};
 use mcl_filter::{DualSampler, Estimator, FilterParams, ParticleFilter, Rng, SensorModel, StepContext};
 use mcl_geometry::PoseBox;
 use mcl_geometry::{OccupancyGrid, Point2, Pose2};
@@ -40,13 +40,43 @@ pub struct RunConfig {
 }
 
 /// How the filter is initialised.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum StartKind {
     /// Global localisation: uniform over the free space.
     Uniform,
     /// Tracking: a Gaussian around the true start pose (σ = 0.1 m, 3°).
     Known,
+}
+
+impl StartKind {
+    /// Every start, with its name.
+    pub const ALL: [(StartKind, &'static str); 2] = [(StartKind::Uniform, "uniform"), (StartKind::Known, "known")];
+
+    /// The name used on command lines and in reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            StartKind::Uniform => "uniform",
+            StartKind::Known => "known",
+        }
+    }
+}
+
+impl std::fmt::Display for StartKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for StartKind {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        StartKind::ALL
+            .iter()
+            .find(|(_, n)| *n == s)
+            .map(|(k, _)| *k)
+            .ok_or_else(|| format!("unknown start `{s}` (expected uniform or known)"))
+    }
 }
 
 /// The point estimate whose distance to the truth is the error.
@@ -156,16 +186,18 @@ where
     /// thresholds of sensor resetting are set.
     pub fn localised_log_likelihood(&self, runs: u64, seed: u64) -> Result<f64> {
         let params = FilterParams { algorithm: mcl_filter::Algorithm::Mcl, particles: 500, ..Default::default() };
-        let config = params.validate()?;
+        let config = params.validate().context("pilot filter parameters")?;
         let motion = odometry_model(self.run.odometry_alphas)?;
         let ctx = StepContext::new(&motion, &self.sensor, &self.uniform, self.root);
         let mut values = Vec::new();
         for r in 0..runs {
             let world = self.simulate(&mut mcl_filter::seeded_for(seed, 0x70696c6f74, r))?;
             let mut filter = ParticleFilter::with_rng(config.clone(), mcl_filter::seeded_for(seed, 0x6d636c, r));
-            filter.init_gaussian(world.truth[0], 0.1, 3f64.to_radians())?;
+            filter.init_gaussian(world.truth[0], 0.1, 3f64.to_radians()).context("pilot initial pose")?;
             for t in 0..world.readings.len() {
-                let report = filter.step(&ctx, &world.odometry[t], &world.readings[t])?;
+                let report = filter
+                    .step(&ctx, &world.odometry[t], &world.readings[t])
+                    .with_context(|| format!("step {}", t + 1))?;
                 if report.log_mean_weight.is_finite() {
                     values.push(report.log_mean_weight);
                 }
@@ -204,7 +236,7 @@ where
             filter.step(&ctx, &world.odometry[t], &world.readings[t]).with_context(|| format!("step {}", t + 1))?;
             let p = match self.run.estimate {
                 EstimateKind::Mean => {
-                    super::landmark::mean_position(filter.particles()).context("no particle has a finite weight")?
+                    crate::landmark::mean_position(filter.particles()).context("no particle has a finite weight")?
                 }
                 EstimateKind::HeaviestCluster => {
                     estimator.estimate(filter.particles()).context("the particle set is empty")?.cluster_mean.position()

@@ -1,12 +1,11 @@
 //! The laser side of log replay: converting a log's [`LaserScan`] into the sensor models' [`RangeScan`], the laser
-//! model chosen by `laser_model_type` behind one [`SensorModel`], and the scan-to-map fit used to judge a pose
-//! without ground truth.
+//! model chosen by `laser_model_type` as one sensor model ([`LaserModel`]), and the scan-to-map fit used to judge a
+//! pose without ground truth.
 
-use super::params::{LaserModelType, LocalizationParams, ParamsError, ParamsErrorKind};
-use mcl_filter::{Poses, SensorModel};
+use crate::params::{LaserModelType, LocalizationParams, ParamsError, ParamsErrorKind};
+use mcl_filter::Either;
 use mcl_geometry::{Occupancy, OccupancyGrid, Point2, Pose2};
 use mcl_logs::LaserScan;
-use mcl_sensors::laser::{PreparedBeams, PreparedEndpoints};
 use mcl_sensors::{BeamModel, LikelihoodField, RangeScan};
 
 /// How a log's scans become [`RangeScan`]s.
@@ -46,69 +45,35 @@ impl ScanConversion {
 }
 
 /// The laser model of a run: the beam model or the likelihood field (nav2 `laser_model_type`).
-#[derive(Clone, Debug)]
-pub enum LaserModel {
-    /// The beam model.
-    Beam(BeamModel),
-    /// The likelihood field.
-    Field(LikelihoodField),
-}
+pub type LaserModel = Either<BeamModel, LikelihoodField>;
 
-/// A scan conditioned for [`LaserModel`].
-#[derive(Clone, Debug)]
-pub enum PreparedLaser {
-    /// For the beam model.
-    Beam(PreparedBeams),
-    /// For the likelihood field.
-    Field(PreparedEndpoints),
-}
-
-impl LaserModel {
-    /// Builds the model the parameters ask for on `map`, for a log whose scans report `log_max_range`. Errors name
-    /// the parameter.
-    pub fn new(params: &LocalizationParams, map: &OccupancyGrid, log_max_range: f64) -> Result<Self, ParamsError> {
-        let wrap = |e: mcl_sensors::SensorParamsError| {
-            let key = match &e {
-                mcl_sensors::SensorParamsError::OutOfRange { field, .. } => Some(field.to_string()),
-                mcl_sensors::SensorParamsError::ZeroCount { field } => Some(field.to_string()),
-                mcl_sensors::SensorParamsError::WeightsDoNotSumToOne { .. } => Some("z_hit".to_string()),
-                _ => None,
-            };
-            ParamsError {
-                file: String::new(),
-                line: None,
-                key,
-                kind: ParamsErrorKind::Range { value: String::new(), expected: e.to_string() },
-            }
+/// Builds the laser model the parameters ask for on `map`, for a log whose scans report `log_max_range`. Errors
+/// name the parameter.
+pub fn laser_model(
+    params: &LocalizationParams,
+    map: &OccupancyGrid,
+    log_max_range: f64,
+) -> Result<LaserModel, ParamsError> {
+    let wrap = |e: mcl_sensors::SensorParamsError| {
+        let key = match &e {
+            mcl_sensors::SensorParamsError::OutOfRange { field, .. } => Some(field.to_string()),
+            mcl_sensors::SensorParamsError::ZeroCount { field } => Some(field.to_string()),
+            mcl_sensors::SensorParamsError::WeightsDoNotSumToOne { .. } => Some("z_hit".to_string()),
+            _ => None,
         };
-        Ok(match params.laser_model_type {
-            LaserModelType::Beam => LaserModel::Beam(params.beam(log_max_range).validate(map).map_err(wrap)?),
-            LaserModelType::LikelihoodField => {
-                LaserModel::Field(params.likelihood_field(log_max_range).validate(map).map_err(wrap)?)
-            }
-        })
-    }
-}
-
-impl SensorModel for LaserModel {
-    type Reading = RangeScan;
-    type Prepared = PreparedLaser;
-
-    fn prepare(&self, reading: &RangeScan) -> PreparedLaser {
-        match self {
-            LaserModel::Beam(m) => PreparedLaser::Beam(m.prepare(reading)),
-            LaserModel::Field(m) => PreparedLaser::Field(m.prepare(reading)),
+        ParamsError {
+            file: String::new(),
+            line: None,
+            key,
+            kind: ParamsErrorKind::Range { value: String::new(), expected: e.to_string() },
         }
-    }
-
-    fn log_likelihoods(&self, prepared: &PreparedLaser, poses: Poses<'_>, out: &mut [f64]) {
-        match (self, prepared) {
-            (LaserModel::Beam(m), PreparedLaser::Beam(p)) => m.log_likelihoods(p, poses, out),
-            (LaserModel::Field(m), PreparedLaser::Field(p)) => m.log_likelihoods(p, poses, out),
-            // A reading prepared by the other model cannot happen through `prepare`; it explains nothing.
-            _ => out.fill(0.0),
+    };
+    Ok(match params.laser_model_type {
+        LaserModelType::Beam => Either::Left(params.beam(log_max_range).validate(map).map_err(wrap)?),
+        LaserModelType::LikelihoodField => {
+            Either::Right(params.likelihood_field(log_max_range).validate(map).map_err(wrap)?)
         }
-    }
+    })
 }
 
 /// The fraction of a scan's returns (beams with a finite reading below the maximum range) whose end point, from

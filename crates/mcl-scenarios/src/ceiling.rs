@@ -4,10 +4,10 @@
 //! odometry jump that kidnaps it (the unexplained odometry error of §6.3). The dual sampler is exact: it draws
 //! positions whose mosaic brightness matches the reading.
 
-use super::map_world::{MapWorld, ReadingSimulator, RunConfig};
-use super::range::load_map;
+use crate::error::{Context, Result};
+use crate::map_world::{MapWorld, ReadingSimulator, RunConfig};
+use crate::range::load_map;
 use crate::route_plan::{RoutePlanConfig, plan_route};
-use anyhow::{Context, Result};
 use mcl_geometry::Grid;
 use mcl_sensors::learned::pose_bounds;
 use mcl_sensors::{CeilingCamera, CeilingDualSampler, CeilingParams, FreeSpaceUniform};
@@ -42,7 +42,7 @@ impl Default for CeilingScenarioConfig {
                 // After 300 images the odometry jumps by 3 m and 60°, as an overflow in the motion controller might.
                 odometry_jump: Some((300, [3.0, 1.0, 60f64.to_radians()])),
                 // Localised at the start, as the robot of Fig. 20 was when its odometry jumped.
-                start: super::map_world::StartKind::Known,
+                start: crate::map_world::StartKind::Known,
                 ..RunConfig::default()
             },
             route: RoutePlanConfig { clearance: 0.5, ..RoutePlanConfig::default() },

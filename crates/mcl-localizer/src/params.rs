@@ -110,18 +110,9 @@ pub struct LocalizationParams {
     pub motion: OdometryParams,
     /// nav2 `laser_model_type`.
     pub laser_model_type: LaserModelType,
-    /// nav2 `z_hit`. Default 0.5.
-    pub z_hit: f64,
-    /// nav2 `z_short`. Default 0.05.
-    pub z_short: f64,
-    /// nav2 `z_max`. Default 0.05.
-    pub z_max: f64,
-    /// nav2 `z_rand`. Default 0.5.
-    pub z_rand: f64,
-    /// nav2 `sigma_hit`, metres. Default 0.2.
-    pub sigma_hit: f64,
-    /// nav2 `lambda_short`, 1/m. Default 0.1.
-    pub lambda_short: f64,
+    /// nav2 `z_hit`, `z_short`, `z_max`, `z_rand`, `sigma_hit` (metres) and `lambda_short` (1/m). Defaults
+    /// nav2's: 0.5, 0.05, 0.05, 0.5, 0.2 and 0.1 (a 0.1 m band stands for max-range readings).
+    pub mixture: MixtureParams,
     /// nav2 `laser_likelihood_max_dist`, metres. Default 2.
     pub laser_likelihood_max_dist: f64,
     /// nav2 `laser_max_range`, metres; `None` (nav2's −1) takes the log's maximum range. Default 100.
@@ -174,12 +165,15 @@ impl Default for LocalizationParams {
             sensor_reset_log_threshold: FilterParams::default().sensor_reset_log_threshold,
             motion: OdometryParams::default(),
             laser_model_type: LaserModelType::LikelihoodField,
-            z_hit: 0.5,
-            z_short: 0.05,
-            z_max: 0.05,
-            z_rand: 0.5,
-            sigma_hit: 0.2,
-            lambda_short: 0.1,
+            mixture: MixtureParams {
+                z_hit: 0.5,
+                z_short: 0.05,
+                z_max: 0.05,
+                z_rand: 0.5,
+                sigma_hit: 0.2,
+                lambda_short: 0.1,
+                max_range_width: 0.1,
+            },
             laser_likelihood_max_dist: 2.0,
             laser_max_range: Some(100.0),
             laser_min_range: None,
@@ -588,12 +582,12 @@ impl LocalizationParams {
                             _ => e,
                         })?
                 }
-                "z_hit" => p.z_hit = f.number()?,
-                "z_short" => p.z_short = f.number()?,
-                "z_max" => p.z_max = f.number()?,
-                "z_rand" => p.z_rand = f.number()?,
-                "sigma_hit" => p.sigma_hit = f.number()?,
-                "lambda_short" => p.lambda_short = f.number()?,
+                "z_hit" => p.mixture.z_hit = f.number()?,
+                "z_short" => p.mixture.z_short = f.number()?,
+                "z_max" => p.mixture.z_max = f.number()?,
+                "z_rand" => p.mixture.z_rand = f.number()?,
+                "sigma_hit" => p.mixture.sigma_hit = f.number()?,
+                "lambda_short" => p.mixture.lambda_short = f.number()?,
                 "laser_likelihood_max_dist" => p.laser_likelihood_max_dist = f.number()?,
                 "laser_max_range" => {
                     let v = f.number()?;
@@ -760,39 +754,43 @@ impl LocalizationParams {
                 return Err(range(k, v, ">= 0"));
             }
         }
-        for (k, v) in [("z_hit", self.z_hit), ("z_short", self.z_short), ("z_max", self.z_max), ("z_rand", self.z_rand)]
-        {
+        for (k, v) in [
+            ("z_hit", self.mixture.z_hit),
+            ("z_short", self.mixture.z_short),
+            ("z_max", self.mixture.z_max),
+            ("z_rand", self.mixture.z_rand),
+        ] {
             if !unit(v) {
                 return Err(range(k, v, "in [0, 1]"));
             }
         }
         match self.laser_model_type {
             LaserModelType::LikelihoodField => {
-                let s = self.z_hit + self.z_rand;
+                let s = self.mixture.z_hit + self.mixture.z_rand;
                 if s > 1.0 + 1e-6 || s <= 0.0 {
                     return Err(range(
                         "z_hit",
-                        self.z_hit,
+                        self.mixture.z_hit,
                         "z_hit + z_rand in (0, 1] for the likelihood field (the rest is the max-range probability)",
                     ));
                 }
             }
             LaserModelType::Beam => {
-                let s = self.z_hit + self.z_short + self.z_max + self.z_rand;
+                let s = self.mixture.z_hit + self.mixture.z_short + self.mixture.z_max + self.mixture.z_rand;
                 if (s - 1.0).abs() > 1e-6 {
                     return Err(range(
                         "z_hit",
-                        self.z_hit,
+                        self.mixture.z_hit,
                         &format!("z_hit + z_short + z_max + z_rand = 1 for the beam model (they sum to {s})"),
                     ));
                 }
             }
         }
-        if !positive(self.sigma_hit) {
-            return Err(range("sigma_hit", self.sigma_hit, "> 0"));
+        if !positive(self.mixture.sigma_hit) {
+            return Err(range("sigma_hit", self.mixture.sigma_hit, "> 0"));
         }
-        if !positive(self.lambda_short) {
-            return Err(range("lambda_short", self.lambda_short, "> 0"));
+        if !positive(self.mixture.lambda_short) {
+            return Err(range("lambda_short", self.mixture.lambda_short, "> 0"));
         }
         if !positive(self.laser_likelihood_max_dist) {
             return Err(range("laser_likelihood_max_dist", self.laser_likelihood_max_dist, "> 0"));
@@ -886,10 +884,10 @@ impl LocalizationParams {
     /// The likelihood-field parameters (z_max = 1 − z_hit − z_rand, see the module documentation).
     pub fn likelihood_field(&self, log_max_range: f64) -> LikelihoodFieldParams {
         LikelihoodFieldParams {
-            z_hit: self.z_hit,
-            z_rand: self.z_rand,
-            z_max: (1.0 - self.z_hit - self.z_rand).max(0.0),
-            sigma_hit: self.sigma_hit,
+            z_hit: self.mixture.z_hit,
+            z_rand: self.mixture.z_rand,
+            z_max: (1.0 - self.mixture.z_hit - self.mixture.z_rand).max(0.0),
+            sigma_hit: self.mixture.sigma_hit,
             laser_likelihood_max_dist: self.laser_likelihood_max_dist,
             laser_max_range: self.max_range_for(log_max_range),
             max_beams: self.max_beams,
@@ -899,15 +897,7 @@ impl LocalizationParams {
     /// The beam-model parameters.
     pub fn beam(&self, log_max_range: f64) -> BeamModelParams {
         BeamModelParams {
-            mixture: MixtureParams {
-                z_hit: self.z_hit,
-                z_short: self.z_short,
-                z_max: self.z_max,
-                z_rand: self.z_rand,
-                sigma_hit: self.sigma_hit,
-                lambda_short: self.lambda_short,
-                ..BeamModelParams::default().mixture
-            },
+            mixture: self.mixture,
             laser_max_range: self.max_range_for(log_max_range),
             max_beams: self.max_beams,
             backend: self.beam_raycast,

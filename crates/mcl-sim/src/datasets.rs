@@ -12,8 +12,8 @@
 //! first 300 scans and a map built from the first 300 corrected scans (`fixtures/real/`); Wean log 1's first 300
 //! records (`fixtures/logs/robotdata1-head300.log`).
 
-use super::inputs::FrameSpec;
 use anyhow::{Result, bail};
+use mcl_localizer::inputs::FrameSpec;
 use std::path::{Path, PathBuf};
 
 /// The default data folder.

@@ -8,15 +8,15 @@
 //! features of each scan, and a sampler over `⟨f(o), x⟩`. Real scans are queried with the same number of beams
 //! (`dual_beams`, evenly spaced), so simulated and real features are computed alike.
 
-use super::params::{DualFeatures, DualSamplerKind, LocalizationParams};
+use crate::params::{DualFeatures, DualSamplerKind, LocalizationParams};
 use mcl_density_tree::{
-    AxisSpec, CellQuery, LearnedSampler, LearnedSamplerBuilder, LearnedSamplerConfig, PoolQuery, PoolSampler,
-    PoolSamplerBuilder, PoolSamplerConfig,
+    AxisSpec, LearnedSampler, LearnedSamplerBuilder, LearnedSamplerConfig, PoolSampler, PoolSamplerBuilder,
+    PoolSamplerConfig,
 };
-use mcl_filter::{DualSampler, Rng};
+use mcl_filter::{DualSampler, Either, Rng};
 use mcl_geometry::{Fnv1a64, OccupancyGrid, Pose2};
 use mcl_sensors::features::FeatureConfigError;
-use mcl_sensors::learned::{PreparedScan, pose_bounds};
+use mcl_sensors::learned::pose_bounds;
 use mcl_sensors::{
     ArticleFeatures, BeamModelParams, LearnedDual, LearnedDualError, MixtureParams, RangeScan, RobustFeatureConfig,
     ScanFeatures, ScanGeometry, Subsampled, SyntheticConfig, free_space_of, synthetic_training_set,
@@ -72,22 +72,15 @@ impl DualTraining {
     /// weights are the parameters' when they form a valid beam mixture (`laser_model_type: beam`), otherwise a
     /// mixture of 85% hits, 5% short readings, 5% max-range failures and 5% random readings.
     pub fn of(params: &LocalizationParams, laser_pose: Pose2, max_range: f64, seed: u64) -> Self {
-        let sum = params.z_hit + params.z_short + params.z_max + params.z_rand;
-        let (z_hit, z_short, z_max, z_rand) = if (sum - 1.0).abs() <= 1e-6 {
-            (params.z_hit, params.z_short, params.z_max, params.z_rand)
+        let m = &params.mixture;
+        let sum = m.z_hit + m.z_short + m.z_max + m.z_rand;
+        let mixture = if (sum - 1.0).abs() <= 1e-6 {
+            *m
         } else {
-            (0.85, 0.05, 0.05, 0.05)
+            MixtureParams { z_hit: 0.85, z_short: 0.05, z_max: 0.05, z_rand: 0.05, ..*m }
         };
         let simulator = BeamModelParams {
-            mixture: MixtureParams {
-                z_hit,
-                z_short,
-                z_max,
-                z_rand,
-                sigma_hit: params.sigma_hit,
-                lambda_short: params.lambda_short,
-                ..BeamModelParams::default().mixture
-            },
+            mixture: MixtureParams { max_range_width: BeamModelParams::default().mixture.max_range_width, ..mixture },
             laser_max_range: max_range,
             max_beams: params.dual_beams,
             ..BeamModelParams::default()
@@ -148,20 +141,16 @@ impl DualTraining {
     }
 }
 
-/// A trained dual sampler for real scans (grid or pool).
-pub enum RealDual {
-    /// Feature grid with kd-trees.
-    Grid(LearnedDual<RealFeatures, LearnedSampler>),
-    /// Nearest-neighbour pools.
-    Pool(LearnedDual<RealFeatures, PoolSampler>),
-}
+/// The grid sampler on real-scan features.
+pub type GridDual = LearnedDual<RealFeatures, LearnedSampler>;
 
-/// A real scan conditioned for [`RealDual`].
-pub enum PreparedDual {
-    /// For the grid sampler.
-    Grid(PreparedScan<CellQuery>),
-    /// For the pool sampler.
-    Pool(PreparedScan<PoolQuery>),
+/// The nearest-neighbour pool sampler on real-scan features.
+pub type PoolDual = LearnedDual<RealFeatures, PoolSampler>;
+
+/// A trained dual sampler for real scans: a grid or a pool sampler, as the training configuration chose.
+pub struct RealDual {
+    /// The sampler.
+    pub sampler: Either<GridDual, PoolDual>,
 }
 
 /// What training took and made.
@@ -197,7 +186,7 @@ impl RealDual {
         let t1 = Instant::now();
         let bounds = pose_bounds(map);
         let fingerprint = training.fingerprint();
-        let dual = match training.sampler {
+        let sampler = match training.sampler {
             DualSamplerKind::Grid => {
                 // About 200 training scans per feature cell.
                 let bins = ((set.len() as f64 / 200.0).powf(1.0 / set.dim() as f64).floor() as u32).max(2);
@@ -205,15 +194,16 @@ impl RealDual {
                 let mut b = LearnedSamplerBuilder::new(config)?.with_support(free)?;
                 b.reserve(set.len());
                 set.add_to(&mut b)?;
-                RealDual::Grid(LearnedDual::new(features, b.build()?, fingerprint)?)
+                Either::Left(LearnedDual::new(features, b.build()?, fingerprint)?)
             }
             DualSamplerKind::Pool => {
                 let config = PoolSamplerConfig::new(bounds, set.dim());
                 let mut b = PoolSamplerBuilder::new(config)?.with_support(free)?;
                 set.add_to(&mut b)?;
-                RealDual::Pool(LearnedDual::new(features, b.build()?, fingerprint)?)
+                Either::Right(LearnedDual::new(features, b.build()?, fingerprint)?)
             }
         };
+        let dual = RealDual { sampler };
         let report = TrainingReport {
             scans: training.scans,
             simulate_s,
@@ -226,26 +216,20 @@ impl RealDual {
 
     /// Heap bytes of the sampler.
     pub fn memory_bytes(&self) -> usize {
-        match self {
-            RealDual::Grid(d) => d.sampler().memory_bytes(),
-            RealDual::Pool(d) => d.sampler().memory_bytes(),
-        }
+        self.sampler.either(|d| d.sampler().memory_bytes(), |d| d.sampler().memory_bytes())
     }
 
     /// The fingerprints a file of this sampler carries for `map`.
     pub fn fingerprints(&self, map: &OccupancyGrid) -> mcl_density_tree::Fingerprints {
-        match self {
-            RealDual::Grid(d) => d.fingerprints(map),
-            RealDual::Pool(d) => d.fingerprints(map),
-        }
+        self.sampler.either(|d| d.fingerprints(map), |d| d.fingerprints(map))
     }
 
     /// Writes the sampler with the fingerprints of `map` and of the training configuration, atomically.
     pub fn save(&self, path: &Path, map: &OccupancyGrid) -> Result<(), DualError> {
         let mut bytes = Vec::new();
-        match self {
-            RealDual::Grid(d) => d.save(&mut bytes, map)?,
-            RealDual::Pool(d) => d.save(&mut bytes, map)?,
+        match &self.sampler {
+            Either::Left(d) => d.save(&mut bytes, map)?,
+            Either::Right(d) => d.save(&mut bytes, map)?,
         }
         mcl_maps::atomic_write(path, &bytes).map_err(|source| {
             LearnedDualError::Persist(mcl_density_tree::PersistError::Io { path: Some(path.to_path_buf()), source })
@@ -258,10 +242,11 @@ impl RealDual {
     pub fn load(path: &Path, map: &OccupancyGrid, training: &DualTraining) -> Result<Self, DualError> {
         let features = training.feature_map()?;
         let fp = training.fingerprint();
-        Ok(match training.sampler {
-            DualSamplerKind::Grid => RealDual::Grid(LearnedDual::load_from_path(path, features, fp, map)?),
-            DualSamplerKind::Pool => RealDual::Pool(LearnedDual::load_from_path(path, features, fp, map)?),
-        })
+        let sampler = match training.sampler {
+            DualSamplerKind::Grid => Either::Left(LearnedDual::load_from_path(path, features, fp, map)?),
+            DualSamplerKind::Pool => Either::Right(LearnedDual::load_from_path(path, features, fp, map)?),
+        };
+        Ok(RealDual { sampler })
     }
 
     /// Loads the sampler from `path` if it was made for this map and configuration, else trains one and saves it
@@ -291,29 +276,17 @@ impl RealDual {
 
 impl DualSampler for RealDual {
     type Reading = RangeScan;
-    type Prepared = PreparedDual;
+    type Prepared = <Either<GridDual, PoolDual> as DualSampler>::Prepared;
 
-    fn prepare(&self, reading: &RangeScan) -> Option<PreparedDual> {
-        match self {
-            RealDual::Grid(d) => d.prepare(reading).map(PreparedDual::Grid),
-            RealDual::Pool(d) => d.prepare(reading).map(PreparedDual::Pool),
-        }
+    fn prepare(&self, reading: &RangeScan) -> Option<Self::Prepared> {
+        self.sampler.prepare(reading)
     }
 
-    fn sample(&self, prepared: &PreparedDual, rng: &mut Rng) -> Pose2 {
-        match (self, prepared) {
-            (RealDual::Grid(d), PreparedDual::Grid(p)) => d.sample(p, rng),
-            (RealDual::Pool(d), PreparedDual::Pool(p)) => d.sample(p, rng),
-            // Not reachable through `prepare`, which pairs each sampler with its own query.
-            _ => Pose2::IDENTITY,
-        }
+    fn sample(&self, prepared: &Self::Prepared, rng: &mut Rng) -> Pose2 {
+        self.sampler.sample(prepared, rng)
     }
 
-    fn log_density(&self, prepared: &PreparedDual, pose: &Pose2) -> Option<f64> {
-        match (self, prepared) {
-            (RealDual::Grid(d), PreparedDual::Grid(p)) => d.log_density(p, pose),
-            (RealDual::Pool(d), PreparedDual::Pool(p)) => d.log_density(p, pose),
-            _ => Some(f64::NEG_INFINITY),
-        }
+    fn log_density(&self, prepared: &Self::Prepared, pose: &Pose2) -> Option<f64> {
+        self.sampler.log_density(prepared, pose)
     }
 }

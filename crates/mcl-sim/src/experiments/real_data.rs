@@ -2,16 +2,16 @@
 //! mapped into the map's frame), the experiments' parameter set, the cached learned dual sampler, and the metrics of
 //! one run.
 
-use super::datasets::{Dataset, MapSource};
-use super::dual::{DualTraining, RealDual, TrainingReport};
-use super::inputs::{first_pose, read_log, read_map, read_reference};
-use super::laser::final_fit;
-use super::localize::RunOutput;
-use super::mapping::{MappingConfig, MappingReport, build_map};
-use super::params::LocalizationParams;
+use crate::datasets::{Dataset, MapSource};
 use anyhow::{Context, Result, anyhow};
 use mcl_filter::Algorithm;
 use mcl_geometry::{OccupancyGrid, Pose2};
+use mcl_localizer::dual::{DualTraining, RealDual, TrainingReport};
+use mcl_localizer::inputs::{first_pose, read_log, read_map, read_reference};
+use mcl_localizer::laser::final_fit;
+use mcl_localizer::localize::RunOutput;
+use mcl_localizer::mapping::{MappingConfig, MappingReport, build_map};
+use mcl_localizer::params::LocalizationParams;
 use mcl_logs::{Log, Relation, Trajectory, read_relations_file};
 use std::path::Path;
 
@@ -92,7 +92,7 @@ impl Prepared {
         Ok((dual, training, report))
     }
 
-    /// The mean fit (share of returns within `tolerance` of an occupied cell, [`super::laser::scan_fit`]) of the
+    /// The mean fit (share of returns within `tolerance` of an occupied cell, [`mcl_localizer::laser::scan_fit`]) of the
     /// last `n` scans of the log at the trajectory's poses for them.
     pub fn final_fit(&self, trajectory: &Trajectory, n: usize, tolerance: f64) -> Option<f64> {
         final_fit(&self.map, &self.log, trajectory, n, tolerance)

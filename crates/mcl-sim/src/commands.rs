@@ -2,17 +2,18 @@
 //! as a `clap::Args` struct and runs with one function; errors come back as `anyhow` errors naming the file, line
 //! or parameter, which `mcl` prints before exiting with a non-zero status.
 
-use super::dual::{DualTraining, RealDual};
-use super::evaluate::{EvalReport, EvalSettings, Frames, evaluate_trajectory};
-use super::inputs::{FrameSpec, InitSpec, LogFormat, first_pose, read_log, read_map, read_reference};
-use super::localize::{Init, Localizer, RunOptions, UpdateView};
-use super::mapping::{MappingConfig, build_map};
-use super::params::{LocalizationParams, ParamsFile};
-use super::render::{GifWriter, Renderer, Scene, save_png};
 use crate::output::atomic_write;
+use crate::progress::Progress;
+use crate::render::{GifWriter, Renderer, Scene, save_png};
 use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::Algorithm;
 use mcl_geometry::{Point2, Pose2};
+use mcl_localizer::dual::{DualTraining, RealDual};
+use mcl_localizer::evaluate::{EvalReport, EvalSettings, Frames, evaluate_trajectory};
+use mcl_localizer::inputs::{FrameSpec, InitSpec, LogFormat, first_pose, read_log, read_map, read_reference};
+use mcl_localizer::localize::{Init, Localizer, RunObserver, RunOptions, UpdateView};
+use mcl_localizer::mapping::{MappingConfig, build_map};
+use mcl_localizer::params::{LocalizationParams, ParamsFile};
 use mcl_logs::{RpeDelta, Trajectory, read_relations_file, read_trajectory_file, write_trajectory};
 use std::path::{Path, PathBuf};
 
@@ -26,6 +27,10 @@ macro_rules! say {
 
 fn parse_algorithm(s: &str) -> Result<Algorithm, String> {
     s.parse::<Algorithm>().map_err(|e| e.to_string())
+}
+
+fn parse_format(s: &str) -> Result<LogFormat, String> {
+    s.parse()
 }
 
 /// Flags of `mcl localize`.
@@ -90,12 +95,36 @@ pub struct LocalizeArgs {
     /// Seed of the filter's random stream
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Log format, when sniffing from the first message is not wanted
-    #[arg(long, value_enum)]
+    /// Log format (carmen or cmu), when sniffing from the first message is not wanted
+    #[arg(long, value_parser = parse_format)]
     pub format: Option<LogFormat>,
     /// No progress bar
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// Reads a log and prints a warning when its timestamps go back in time.
+fn read_log_noting(path: &Path, format: Option<LogFormat>) -> Result<(mcl_logs::Log, LogFormat)> {
+    let (log, format) = read_log(path, format)?;
+    if let Some(w) = mcl_localizer::inputs::time_order_warning(path, &log) {
+        eprintln!("{w}");
+    }
+    Ok((log, format))
+}
+
+/// What `mcl localize` does with each update (pictures) and with the progress through the log.
+struct Observer<'a> {
+    on_update: &'a mut dyn FnMut(&UpdateView<'_>),
+    progress: &'a Progress,
+}
+
+impl RunObserver for Observer<'_> {
+    fn update(&mut self, view: &UpdateView<'_>) {
+        (self.on_update)(view)
+    }
+    fn progress(&mut self, done: usize, _total: usize) {
+        self.progress.set(done as u64);
+    }
 }
 
 /// Reads the parameter file (or the defaults) and prints its notes.
@@ -156,7 +185,7 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
         bail!("--render-every must be at least 1");
     }
     let map = read_map(&args.map)?;
-    let (log, _) = read_log(&args.log, args.format)?;
+    let (log, _) = read_log_noting(&args.log, args.format)?;
     let first_scan = log.scans().next().ok_or_else(|| anyhow!("{}: no scans", args.log.display()))?;
     let max_range = first_scan.max_range;
     let laser_pose = params.laser_pose.unwrap_or(first_scan.laser_pose_in_robot);
@@ -188,7 +217,7 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     } else {
         None
     };
-    let options = RunOptions { init, seed: args.seed, start_time, odometry_errors: None, progress: !args.quiet };
+    let options = RunOptions { init, seed: args.seed, start_time, odometry_errors: None };
     let renderer = (args.render.is_some() || args.gif.is_some()).then(|| Renderer::new(&map.grid, args.render_size));
     let n_scans = log.summary.n_laser;
     let every = args.render_every.unwrap_or((n_scans / 100).max(1));
@@ -203,7 +232,7 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     let mut path: Vec<Point2> = Vec::new();
     let mut render_error: Option<anyhow::Error> = None;
     let mut particles: Vec<Pose2> = Vec::new();
-    let mut observer = |v: &UpdateView<'_>| {
+    let mut on_update = |v: &UpdateView<'_>| {
         path.push(v.estimate.position());
         let draw = renderer.is_some() && k.is_multiple_of(every);
         k += 1;
@@ -233,9 +262,13 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
             render_error = Some(e);
         }
     };
+    let progress =
+        Progress::new("localize", log.summary.n_laser as u64, "scans", args.quiet || log.summary.n_laser <= 50);
+    let mut observer = Observer { on_update: &mut on_update, progress: &progress };
     let out = localizer
         .run(&log, dual.as_ref(), &options, &mut observer)
         .with_context(|| format!("replaying {}", args.log.display()))?;
+    progress.finish();
     if let Some(e) = render_error {
         return Err(e);
     }
@@ -250,7 +283,7 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
         atomic_write(p, &buf).with_context(|| format!("writing {}", p.display()))?;
     }
     let last = out.trajectory.points.last().map(|p| p.pose);
-    let fit = super::laser::final_fit(&map.grid, &log, &out.trajectory, 10, 0.2);
+    let fit = mcl_localizer::laser::final_fit(&map.grid, &log, &out.trajectory, 10, 0.2);
     say!(
         "{} scans, {} filter updates ({} without a dual proposal, {} degenerate) in {:.1} s ({:.2} ms per update); \
          algorithm {}, {} particles",
@@ -384,14 +417,14 @@ pub struct MapArgs {
     /// Readings beyond this range only clear free space, metres
     #[arg(long, default_value_t = 30.0)]
     pub max_range: f64,
-    /// Log format, when sniffing is not wanted
-    #[arg(long, value_enum)]
+    /// Log format (carmen or cmu), when sniffing is not wanted
+    #[arg(long, value_parser = parse_format)]
     pub format: Option<LogFormat>,
 }
 
 /// Runs `mcl map`.
 pub fn map(args: &MapArgs) -> Result<()> {
-    let (log, _) = read_log(&args.log, args.format)?;
+    let (log, _) = read_log_noting(&args.log, args.format)?;
     let config = MappingConfig { resolution: args.resolution, max_range: args.max_range, ..MappingConfig::default() };
     let (grid, report) = build_map(&log, &config)?;
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -463,7 +496,7 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
     let map = read_map(map_path)?;
     let (laser_pose, log_max) = match &args.log {
         Some(p) => {
-            let (log, _) = read_log(p, None)?;
+            let (log, _) = read_log_noting(p, None)?;
             let s = log.scans().next().ok_or_else(|| anyhow!("{}: no scans", p.display()))?;
             (params.laser_pose.unwrap_or(s.laser_pose_in_robot), s.max_range)
         }
@@ -593,8 +626,8 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     };
     let scans: Vec<(f64, mcl_sensors::RangeScan)> = match &args.log {
         Some(p) => {
-            let (log, _) = read_log(p, None)?;
-            let conv = super::laser::ScanConversion { laser_pose: None, min_range: None };
+            let (log, _) = read_log_noting(p, None)?;
+            let conv = mcl_localizer::laser::ScanConversion { laser_pose: None, min_range: None };
             log.scans().map(|s| (s.timestamp, conv.convert(s))).collect()
         }
         None => Vec::new(),
