@@ -190,7 +190,36 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     let max_range = first_scan.max_range;
     let laser_pose = params.laser_pose.unwrap_or(first_scan.laser_pose_in_robot);
     let localizer = Localizer::new(&params, &map.grid, max_range).map_err(|e| anyhow!("{}", pfile.locate(e)))?;
-    let (init, start_time) = match &args.init {
+    let (init, start_time) = resolve_init(args, &params)?;
+    let dual = if localizer.needs_dual() {
+        let range = params.max_range_for(max_range);
+        Some(dual_for(args.tree.as_deref(), &map.grid, &params, laser_pose, range, args.quiet)?)
+    } else {
+        None
+    };
+    let options = RunOptions { init, seed: args.seed, start_time, odometry_errors: None };
+    let mut pictures = Pictures::new(args, &map.grid, log.summary.n_laser)?;
+    let progress =
+        Progress::new("localize", log.summary.n_laser as u64, "scans", args.quiet || log.summary.n_laser <= 50);
+    let mut on_update = |v: &UpdateView<'_>| pictures.update(v);
+    let mut observer = Observer { on_update: &mut on_update, progress: &progress };
+    let out = localizer
+        .run(&log, dual.as_ref(), &options, &mut observer)
+        .with_context(|| format!("replaying {}", args.log.display()))?;
+    progress.finish();
+    pictures.finish()?;
+    if let Some(p) = &args.out {
+        let mut buf = Vec::new();
+        write_trajectory(&mut buf, &out.trajectory)?;
+        atomic_write(p, &buf).with_context(|| format!("writing {}", p.display()))?;
+    }
+    print_run(args, &params, &map.grid, &log, &out);
+    Ok(())
+}
+
+/// Where the filter starts, and the time the replay starts at.
+fn resolve_init(args: &LocalizeArgs, params: &LocalizationParams) -> Result<(Init, Option<f64>)> {
+    Ok(match &args.init {
         Some(InitSpec::Known(p)) => (Init::Known(*p), None),
         Some(InitSpec::Uniform) => (Init::Uniform, None),
         Some(InitSpec::FirstReference(file)) => {
@@ -204,86 +233,90 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
             Some(p) => (Init::Known(p), None),
             None => (Init::Uniform, None),
         },
-    };
-    let dual = if localizer.needs_dual() {
-        Some(dual_for(
-            args.tree.as_deref(),
-            &map.grid,
-            &params,
-            laser_pose,
-            params.max_range_for(max_range),
-            args.quiet,
-        )?)
-    } else {
-        None
-    };
-    let options = RunOptions { init, seed: args.seed, start_time, odometry_errors: None };
-    let renderer = (args.render.is_some() || args.gif.is_some()).then(|| Renderer::new(&map.grid, args.render_size));
-    let n_scans = log.summary.n_laser;
-    let every = args.render_every.unwrap_or((n_scans / 100).max(1));
-    let mut gif = match &args.gif {
-        Some(p) => Some(GifWriter::create(p, 100)?),
-        None => None,
-    };
-    if let Some(dir) = &args.render {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    })
+}
+
+/// The pictures of a replay (`--render`, `--gif`): every N-th update drawn; the first failure to write one is kept
+/// and reported at the end.
+struct Pictures<'a> {
+    args: &'a LocalizeArgs,
+    renderer: Option<Renderer>,
+    gif: Option<GifWriter>,
+    every: usize,
+    updates: usize,
+    path: Vec<Point2>,
+    particles: Vec<Pose2>,
+    error: Option<anyhow::Error>,
+}
+
+impl<'a> Pictures<'a> {
+    fn new(args: &'a LocalizeArgs, map: &mcl_geometry::OccupancyGrid, n_scans: usize) -> Result<Self> {
+        let renderer = (args.render.is_some() || args.gif.is_some()).then(|| Renderer::new(map, args.render_size));
+        let gif = match &args.gif {
+            Some(p) => Some(GifWriter::create(p, 100)?),
+            None => None,
+        };
+        if let Some(dir) = &args.render {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        let every = args.render_every.unwrap_or((n_scans / 100).max(1));
+        Ok(Self { args, renderer, gif, every, updates: 0, path: Vec::new(), particles: Vec::new(), error: None })
     }
-    let mut k = 0usize;
-    let mut path: Vec<Point2> = Vec::new();
-    let mut render_error: Option<anyhow::Error> = None;
-    let mut particles: Vec<Pose2> = Vec::new();
-    let mut on_update = |v: &UpdateView<'_>| {
-        path.push(v.estimate.position());
-        let draw = renderer.is_some() && k.is_multiple_of(every);
-        k += 1;
-        if !draw || render_error.is_some() {
+
+    fn update(&mut self, v: &UpdateView<'_>) {
+        self.path.push(v.estimate.position());
+        let k = self.updates;
+        self.updates += 1;
+        let Some(r) = &self.renderer else { return };
+        if !k.is_multiple_of(self.every) || self.error.is_some() {
             return;
         }
-        let Some(r) = &renderer else { return };
-        particles.clear();
-        particles.extend(v.particles.poses().iter());
+        self.particles.clear();
+        self.particles.extend(v.particles.poses().iter());
         let img = r.draw(&Scene {
-            particles: &particles,
+            particles: &self.particles,
             scan: Some((v.scan, v.estimate)),
             estimate: Some(v.estimate),
-            path: &path,
+            path: &self.path,
             ..Default::default()
         });
         let result = (|| -> Result<()> {
-            if let Some(dir) = &args.render {
-                save_png(&img, &dir.join(format!("update-{:05}-scan-{:05}.png", k - 1, v.scan_idx)))?;
+            if let Some(dir) = &self.args.render {
+                save_png(&img, &dir.join(format!("update-{k:05}-scan-{:05}.png", v.scan_idx)))?;
             }
-            if let Some(g) = gif.as_mut() {
+            if let Some(g) = self.gif.as_mut() {
                 g.push(&img)?;
             }
             Ok(())
         })();
         if let Err(e) = result {
-            render_error = Some(e);
+            self.error = Some(e);
         }
-    };
-    let progress =
-        Progress::new("localize", log.summary.n_laser as u64, "scans", args.quiet || log.summary.n_laser <= 50);
-    let mut observer = Observer { on_update: &mut on_update, progress: &progress };
-    let out = localizer
-        .run(&log, dual.as_ref(), &options, &mut observer)
-        .with_context(|| format!("replaying {}", args.log.display()))?;
-    progress.finish();
-    if let Some(e) = render_error {
-        return Err(e);
     }
-    if let Some(g) = gif {
-        let frames = g.frames();
-        let p = g.finish()?;
-        eprintln!("wrote {} ({frames} frames)", p.display());
+
+    fn finish(self) -> Result<()> {
+        if let Some(e) = self.error {
+            return Err(e);
+        }
+        if let Some(g) = self.gif {
+            let frames = g.frames();
+            let p = g.finish()?;
+            eprintln!("wrote {} ({frames} frames)", p.display());
+        }
+        Ok(())
     }
-    if let Some(p) = &args.out {
-        let mut buf = Vec::new();
-        write_trajectory(&mut buf, &out.trajectory)?;
-        atomic_write(p, &buf).with_context(|| format!("writing {}", p.display()))?;
-    }
+}
+
+/// What `mcl localize` prints about a finished replay.
+fn print_run(
+    args: &LocalizeArgs,
+    params: &LocalizationParams,
+    map: &mcl_geometry::OccupancyGrid,
+    log: &mcl_logs::Log,
+    out: &mcl_localizer::localize::RunOutput,
+) {
     let last = out.trajectory.points.last().map(|p| p.pose);
-    let fit = mcl_localizer::laser::final_fit(&map.grid, &log, &out.trajectory, 10, 0.2);
+    let fit = mcl_localizer::laser::final_fit(map, log, &out.trajectory, 10, 0.2);
     say!(
         "{} scans, {} filter updates ({} without a dual proposal, {} degenerate) in {:.1} s ({:.2} ms per update); \
          algorithm {}, {} particles",
@@ -305,7 +338,6 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     if let Some(p) = &args.out {
         say!("trajectory written to {}", p.display());
     }
-    Ok(())
 }
 
 /// Flags of `mcl evaluate`.

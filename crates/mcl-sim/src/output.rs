@@ -5,9 +5,10 @@
 //! and renamed into place, so a reader sees either the old file or the whole new one. Completed runs are appended to
 //! `runs/journal-*.jsonl`, one JSON object per line, flushed as they finish; a line cut short by a kill does not
 //! parse and is dropped (and cut off) when the journal is reopened; a complete line that does not parse is skipped
-//! without hiding the lines after it. Non-finite values are written as strings (`"NaN"`, `"inf"`, `"-inf"`), since
-//! JSON has no such numbers. Every journal file in the folder is read back,
-//! so runs split across processes or machines merge by copying their journals into one folder.
+//! without hiding the lines after it. Each line holds the experiment's typed record of one run; floats that may be
+//! NaN or infinite are written as strings through [`float`] and [`floats`], since JSON has no such numbers. Every
+//! journal file in the folder is read back, so runs split across processes or machines merge by copying their
+//! journals into one folder.
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -18,46 +19,43 @@ use std::path::{Path, PathBuf};
 /// The workspace's atomic file write (a temporary file in the same folder, synced, then renamed over the target).
 pub use mcl_maps::atomic_write;
 
-/// One completed run of one experiment point.
+/// One completed run of one experiment point, as the journal stores it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
     /// The experiment point's key (for example `mixture/1000/0.01`).
     pub point: String,
     /// The run index within the point.
     pub run: u64,
-    /// The run's measurements (for example the error in cm at each recorded step). Non-finite values are written
-    /// as the strings `"NaN"`, `"inf"` and `"-inf"` (JSON has no such numbers; serde_json would write `null`, which
-    /// does not read back as a number), and read back exactly; `null` reads as NaN.
-    #[serde(with = "float_values")]
-    pub values: Vec<f64>,
+    /// What the run recorded: the experiment's typed record, as JSON.
+    pub record: serde_json::Value,
 }
 
-/// Serde adapter for the journal's values: finite floats as JSON numbers (shortest round-trip form), the three
-/// non-finite values as strings.
-mod float_values {
-    use serde::de::{self, SeqAccess, Visitor};
-    use serde::ser::SerializeSeq;
+/// Serde adapters for floats that may be NaN or infinite in records: finite values as JSON numbers (shortest
+/// round-trip form), the three non-finite values as the strings `"NaN"`, `"inf"` and `"-inf"` (JSON has no such
+/// numbers; serde_json would write `null`, which does not read back as a number). Use
+/// `#[serde(with = "crate::output::float")]` on an `f64` field and `#[serde(with = "crate::output::floats")]` on a
+/// `Vec<f64>` field.
+pub mod float {
+    use serde::de::{self, Visitor};
     use serde::{Deserializer, Serializer};
     use std::fmt;
 
-    pub fn serialize<S: Serializer>(values: &[f64], s: S) -> Result<S::Ok, S::Error> {
-        let mut seq = s.serialize_seq(Some(values.len()))?;
-        for &v in values {
-            if v.is_finite() {
-                seq.serialize_element(&v)?;
-            } else if v.is_nan() {
-                seq.serialize_element("NaN")?;
-            } else if v > 0.0 {
-                seq.serialize_element("inf")?;
-            } else {
-                seq.serialize_element("-inf")?;
-            }
+    /// Writes one value.
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        let v = *v;
+        if v.is_finite() {
+            s.serialize_f64(v)
+        } else if v.is_nan() {
+            s.serialize_str("NaN")
+        } else if v > 0.0 {
+            s.serialize_str("inf")
+        } else {
+            s.serialize_str("-inf")
         }
-        seq.end()
     }
 
-    /// One value: a number, one of the three strings, or `null` (what older journals hold for NaN).
-    struct Value(f64);
+    /// One value: a number, one of the three strings, or `null` (read as NaN).
+    pub(super) struct Value(pub(super) f64);
 
     impl<'de> serde::Deserialize<'de> for Value {
         fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -92,6 +90,35 @@ mod float_values {
         }
     }
 
+    /// Reads one value.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        <Value as serde::Deserialize>::deserialize(d).map(|v| v.0)
+    }
+}
+
+/// The [`float`] adapter for a sequence of floats.
+pub mod floats {
+    use serde::de::{SeqAccess, Visitor};
+    use serde::ser::SerializeSeq;
+    use serde::{Deserializer, Serializer};
+    use std::fmt;
+
+    /// Writes the values.
+    pub fn serialize<S: Serializer>(values: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        struct One(f64);
+        impl serde::Serialize for One {
+            fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                super::float::serialize(&self.0, s)
+            }
+        }
+        let mut seq = s.serialize_seq(Some(values.len()))?;
+        for &v in values {
+            seq.serialize_element(&One(v))?;
+        }
+        seq.end()
+    }
+
+    /// Reads the values.
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
         struct Seq;
         impl<'de> Visitor<'de> for Seq {
@@ -101,7 +128,7 @@ mod float_values {
             }
             fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<f64>, A::Error> {
                 let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 16));
-                while let Some(Value(v)) = seq.next_element()? {
+                while let Some(super::float::Value(v)) = seq.next_element()? {
                     out.push(v);
                 }
                 Ok(out)
@@ -111,8 +138,8 @@ mod float_values {
     }
 }
 
-/// Completed runs keyed by point then run index.
-pub type RunTable = BTreeMap<String, BTreeMap<u64, Vec<f64>>>;
+/// Completed runs as the journal stores them, keyed by point then run index.
+pub type RunTable = BTreeMap<String, BTreeMap<u64, serde_json::Value>>;
 
 /// An append-only journal of completed runs in `dir/runs/`.
 pub struct Journal {
@@ -176,7 +203,7 @@ fn read_journal(path: &Path, table: &mut RunTable) -> io::Result<u64> {
         }
         complete += n as u64;
         if let Ok(r) = serde_json::from_slice::<RunRecord>(&line[..n - 1]) {
-            table.entry(r.point).or_default().insert(r.run, r.values);
+            table.entry(r.point).or_default().insert(r.run, r.record);
         }
     }
     Ok(complete)
@@ -185,6 +212,7 @@ fn read_journal(path: &Path, table: &mut RunTable) -> io::Result<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde_json::json;
 
     fn temp_dir(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("mcl-sim-output-{name}-{}", std::process::id()));
@@ -193,27 +221,39 @@ mod tests {
         d
     }
 
+    fn rec(run: u64, record: serde_json::Value) -> RunRecord {
+        RunRecord { point: "p".into(), run, record }
+    }
+
     #[test]
     fn journal_drops_a_torn_last_line_and_resumes() {
         let dir = temp_dir("torn");
         {
             let (mut j, table) = Journal::open(&dir, "a").unwrap();
             assert!(table.is_empty());
-            j.append(&RunRecord { point: "p".into(), run: 0, values: vec![1.0, 2.0] }).unwrap();
-            j.append(&RunRecord { point: "p".into(), run: 1, values: vec![3.0] }).unwrap();
+            j.append(&rec(0, json!({"error_cm": 1.0}))).unwrap();
+            j.append(&rec(1, json!({"error_cm": 3.0}))).unwrap();
         }
         // Simulate a kill in the middle of a write.
         let path = dir.join("runs/journal-a.jsonl");
         let mut f = OpenOptions::new().append(true).open(&path).unwrap();
-        f.write_all(b"{\"point\":\"p\",\"run\":2,\"values\":[4.").unwrap();
+        f.write_all(b"{\"point\":\"p\",\"run\":2,\"record\":{\"error_cm\":4.").unwrap();
         drop(f);
         let (mut j, table) = Journal::open(&dir, "a").unwrap();
         assert_eq!(table["p"].len(), 2);
-        j.append(&RunRecord { point: "p".into(), run: 2, values: vec![5.0] }).unwrap();
+        j.append(&rec(2, json!({"error_cm": 5.0}))).unwrap();
         drop(j);
         let (_, table) = Journal::open(&dir, "a").unwrap();
-        assert_eq!(table["p"][&2], vec![5.0]);
+        assert_eq!(table["p"][&2], json!({"error_cm": 5.0}));
         assert_eq!(table["p"].len(), 3);
+    }
+
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    struct Floats {
+        #[serde(with = "float")]
+        one: f64,
+        #[serde(with = "floats")]
+        many: Vec<f64>,
     }
 
     #[test]
@@ -222,47 +262,50 @@ mod tests {
         let values = vec![1.5, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0, 1e-310, f64::MAX];
         {
             let (mut j, _) = Journal::open(&dir, "a").unwrap();
-            j.append(&RunRecord { point: "p".into(), run: 0, values: values.clone() }).unwrap();
-            j.append(&RunRecord { point: "p".into(), run: 1, values: vec![2.0] }).unwrap();
+            let r = Floats { one: f64::NAN, many: values.clone() };
+            j.append(&rec(0, serde_json::to_value(&r).unwrap())).unwrap();
         }
         let text = fs::read_to_string(dir.join("runs/journal-a.jsonl")).unwrap();
         assert!(text.contains(r#"[1.5,"NaN","inf","-inf",-0.0,"#), "{text}");
         let (_, table) = Journal::open(&dir, "a").unwrap();
-        let back = &table["p"][&0];
-        assert_eq!(back.len(), values.len());
-        for (a, b) in back.iter().zip(&values) {
+        let back: Floats = serde_json::from_value(table["p"][&0].clone()).unwrap();
+        assert!(back.one.is_nan());
+        assert_eq!(back.many.len(), values.len());
+        for (a, b) in back.many.iter().zip(&values) {
             assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{a} != {b}");
         }
-        assert_eq!(table["p"][&1], vec![2.0]);
+        // `null`, as JSON writers give for NaN, reads as NaN.
+        let nulls: Floats = serde_json::from_str(r#"{"one": null, "many": [null, 2]}"#).unwrap();
+        assert!(nulls.one.is_nan() && nulls.many[0].is_nan() && nulls.many[1] == 2.0);
+        assert!(serde_json::from_str::<Floats>(r#"{"one": "nan?", "many": []}"#).is_err());
     }
 
     #[test]
     fn a_bad_line_in_the_middle_hides_nothing_after_it() {
         let dir = temp_dir("middle");
         fs::create_dir_all(dir.join("runs")).unwrap();
-        // A NaN as older journals wrote it (null), a line that is not JSON, then a good line, then a torn one.
+        // A line of an older format, a line that is not JSON, then a good line, then a torn one.
         let text = concat!(
-            "{\"point\":\"p\",\"run\":0,\"values\":[1.0]}\n",
-            "{\"point\":\"p\",\"run\":1,\"values\":[null,2.0]}\n",
+            "{\"point\":\"p\",\"run\":0,\"record\":1.0}\n",
+            "{\"point\":\"p\",\"run\":1,\"values\":[1.0]}\n",
             "garbage\n",
-            "{\"point\":\"p\",\"run\":2,\"values\":[3.0]}\n",
-            "{\"point\":\"p\",\"run\":3,\"val"
+            "{\"point\":\"p\",\"run\":2,\"record\":3.0}\n",
+            "{\"point\":\"p\",\"run\":3,\"rec"
         );
         fs::write(dir.join("runs/journal-a.jsonl"), text).unwrap();
         let (mut j, table) = Journal::open(&dir, "a").unwrap();
-        assert_eq!(table["p"].keys().copied().collect::<Vec<_>>(), vec![0, 1, 2]);
-        assert!(table["p"][&1][0].is_nan() && table["p"][&1][1] == 2.0);
-        j.append(&RunRecord { point: "p".into(), run: 3, values: vec![4.0] }).unwrap();
+        assert_eq!(table["p"].keys().copied().collect::<Vec<_>>(), vec![0, 2]);
+        j.append(&rec(3, json!(4.0))).unwrap();
         drop(j);
         let after = fs::read_to_string(dir.join("runs/journal-a.jsonl")).unwrap();
         assert!(
             after.ends_with(
-                "garbage\n{\"point\":\"p\",\"run\":2,\"values\":[3.0]}\n{\"point\":\"p\",\"run\":3,\"values\":[4.0]}\n"
+                "garbage\n{\"point\":\"p\",\"run\":2,\"record\":3.0}\n{\"point\":\"p\",\"run\":3,\"record\":4.0}\n"
             ),
             "{after}"
         );
         let (_, table) = Journal::open(&dir, "a").unwrap();
-        assert_eq!(table["p"].len(), 4);
+        assert_eq!(table["p"].len(), 3);
     }
 
     #[test]
@@ -270,8 +313,8 @@ mod tests {
         let dir = temp_dir("merge");
         let (mut a, _) = Journal::open(&dir, "a").unwrap();
         let (mut b, _) = Journal::open(&dir, "b").unwrap();
-        a.append(&RunRecord { point: "p".into(), run: 0, values: vec![1.0] }).unwrap();
-        b.append(&RunRecord { point: "p".into(), run: 1, values: vec![2.0] }).unwrap();
+        a.append(&rec(0, json!(1.0))).unwrap();
+        b.append(&rec(1, json!(2.0))).unwrap();
         drop((a, b));
         let (_, table) = Journal::open(&dir, "c").unwrap();
         assert_eq!(table["p"].keys().copied().collect::<Vec<_>>(), vec![0, 1]);

@@ -6,10 +6,11 @@
 //! indices congruent to K modulo N); the journals of all shards merge when their folders are combined.
 
 use crate::output::{Journal, RunRecord, RunTable, atomic_write};
+use crate::progress::Progress;
 use anyhow::{Context, Result, anyhow, bail};
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;
+use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -46,78 +47,162 @@ pub fn point_hash(key: &str) -> u64 {
     h
 }
 
-/// Executes every missing run of `points` (each `runs` times) with `run(point, run_index)`, journalling results in
-/// `dir/runs/`, and returns all completed runs (including those found from earlier or other processes).
-pub fn execute<F>(dir: &Path, points: &[String], runs: usize, shard: Option<Shard>, run: F) -> Result<RunTable>
+/// One point of an experiment (an algorithm at a particle count and noise level, a dataset and algorithm, ...).
+///
+/// Its key is its stable identity: it seeds the point's runs (run `r` of a point is seeded by `(seed, hash(key),
+/// r)`) and names the point in the run journal, so it must not change between versions that should resume each
+/// other's runs. Experiments never look results up by key: [`Results`] hands them back with their typed point.
+pub trait Point: Clone + Send + Sync {
+    /// The point's stable identity.
+    fn key(&self) -> String;
+}
+
+/// The records of every run of every point, in the points' order and run order.
+pub struct Results<P, R> {
+    points: Vec<(P, Vec<R>)>,
+}
+
+impl<P: Point, R> Results<P, R> {
+    /// Every point with its runs, in order.
+    pub fn iter(&self) -> impl Iterator<Item = (&P, &[R])> {
+        self.points.iter().map(|(p, r)| (p, r.as_slice()))
+    }
+
+    /// The first point that `select` picks, with its runs.
+    pub fn find(&self, select: impl Fn(&P) -> bool) -> Option<(&P, &[R])> {
+        self.iter().find(|(p, _)| select(p))
+    }
+
+    /// The runs of `point` (compared by key).
+    pub fn of(&self, point: &P) -> Option<&[R]> {
+        let key = point.key();
+        self.iter().find(|(p, _)| p.key() == key).map(|(_, r)| r)
+    }
+}
+
+/// Executes every missing run of `points` (`runs(point)` runs each) with `run(point, run_index)`, journalling each
+/// record in `dir/runs/` as it completes, in parallel. Returns every run's record (including those found from
+/// earlier or other processes) once all are there, or `None` when this process ran one shard and others remain.
+pub fn execute<P, R, F>(
+    dir: &Path,
+    points: &[P],
+    runs: &(dyn Fn(&P) -> usize + Sync),
+    shard: Option<Shard>,
+    run: F,
+) -> Result<Option<Results<P, R>>>
 where
-    F: Fn(&str, u64) -> Result<Vec<f64>> + Sync,
+    P: Point,
+    R: Serialize + DeserializeOwned + Send,
+    F: Fn(&P, u64) -> Result<R> + Sync,
 {
+    execute_with(dir, points, runs, Execution { shard, sequential: false }, run)
+}
+
+/// How [`execute_with`] runs the pending runs.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Execution {
+    /// Run only this shard of the runs.
+    pub shard: Option<Shard>,
+    /// One run at a time, in point and run order (for runs that measure time and must not share the machine).
+    pub sequential: bool,
+}
+
+/// [`execute`] with the execution mode spelled out.
+pub fn execute_with<P, R, F>(
+    dir: &Path,
+    points: &[P],
+    runs: &(dyn Fn(&P) -> usize + Sync),
+    mode: Execution,
+    run: F,
+) -> Result<Option<Results<P, R>>>
+where
+    P: Point,
+    R: Serialize + DeserializeOwned + Send,
+    F: Fn(&P, u64) -> Result<R> + Sync,
+{
+    let shard = mode.shard;
     let tag = match shard {
         Some(s) => format!("shard{}of{}", s.index, s.count),
         None => "main".to_string(),
     };
     let (journal, mut table) =
         Journal::open(dir, &tag).with_context(|| format!("opening the run journal in {}", dir.display()))?;
+    let keys: Vec<String> = points.iter().map(Point::key).collect();
     let mut pending: Vec<(usize, u64)> = Vec::new();
-    for (p, key) in points.iter().enumerate() {
-        for r in 0..runs as u64 {
-            if shard.is_some_and(|s| r as usize % s.count != s.index) {
-                continue;
-            }
-            if !table.get(key).is_some_and(|t| t.contains_key(&r)) {
+    let mut total = 0;
+    for (p, key) in keys.iter().enumerate() {
+        let n = runs(&points[p]) as u64;
+        total += n as usize;
+        for r in 0..n {
+            let mine = shard.is_none_or(|s| r as usize % s.count == s.index);
+            if mine && !table.get(key).is_some_and(|t| t.contains_key(&r)) {
                 pending.push((p, r));
             }
         }
     }
-    let total = points.len() * runs;
-    let done = total - pending.len();
-    if pending.is_empty() {
-        return Ok(table);
+    if !pending.is_empty() {
+        let done = total - pending.len();
+        if done > 0 {
+            eprintln!("resuming: {done} of {total} runs already done in {}", dir.display());
+        }
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let progress = Progress::new(name, pending.len() as u64, "runs", false);
+        let journal = Mutex::new(journal);
+        let new_records = Mutex::new(Vec::with_capacity(pending.len()));
+        // Run in a fixed order of (point, run) so the work is spread over points evenly from the start.
+        if !mode.sequential {
+            pending.sort_by_key(|&(p, r)| (r, p));
+        }
+        let one = |&(p, r): &(usize, u64)| -> Result<()> {
+            let key = &keys[p];
+            let record = run(&points[p], r).with_context(|| format!("run {r} of point {key}"))?;
+            let line = RunRecord { point: key.clone(), run: r, record: serde_json::to_value(&record)? };
+            journal
+                .lock()
+                .map_err(|_| anyhow!("journal lock poisoned"))?
+                .append(&line)
+                .with_context(|| format!("appending to the journal in {}", dir.display()))?;
+            new_records.lock().map_err(|_| anyhow!("record lock poisoned"))?.push(line);
+            progress.inc(1);
+            Ok(())
+        };
+        let result: Result<()> =
+            if mode.sequential { pending.iter().try_for_each(one) } else { pending.par_iter().try_for_each(one) };
+        progress.finish();
+        result?;
+        for r in new_records.into_inner().map_err(|_| anyhow!("record lock poisoned"))? {
+            table.entry(r.point).or_default().insert(r.run, r.record);
+        }
     }
-    if done > 0 {
-        eprintln!("resuming: {done} of {total} runs already done in {}", dir.display());
-    }
-    let bar = ProgressBar::new(pending.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} runs, {elapsed_precise} elapsed, eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    bar.set_message(dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
-    let journal = Mutex::new(journal);
-    let new_records = Mutex::new(Vec::with_capacity(pending.len()));
-    // Run in a fixed order of (point, run) so the work is spread over points evenly from the start.
-    pending.sort_by_key(|&(p, r)| (r, p));
-    let result: Result<()> = pending.par_iter().try_for_each(|&(p, r)| {
-        let key = &points[p];
-        let values = run(key, r).with_context(|| format!("run {r} of point {key}"))?;
-        let record = RunRecord { point: key.clone(), run: r, values };
-        journal
-            .lock()
-            .map_err(|_| anyhow!("journal lock poisoned"))?
-            .append(&record)
-            .with_context(|| format!("appending to the journal in {}", dir.display()))?;
-        new_records.lock().map_err(|_| anyhow!("record lock poisoned"))?.push(record);
-        bar.inc(1);
-        Ok(())
-    });
-    bar.finish_and_clear();
-    result?;
-    for r in new_records.into_inner().map_err(|_| anyhow!("record lock poisoned"))? {
-        table.entry(r.point).or_default().insert(r.run, r.values);
-    }
-    Ok(table)
+    collect(&table, points, &keys, runs, shard)
 }
 
-/// The values of every run of a point, in run order; an error if some are missing (for example when only one
-/// shard has run).
-pub fn runs_of<'a>(table: &'a RunTable, key: &str, runs: usize) -> Result<Vec<&'a [f64]>> {
-    let t = table.get(key).ok_or_else(|| anyhow!("no runs recorded for point {key}"))?;
-    let got: Vec<&[f64]> = (0..runs as u64).filter_map(|r| t.get(&r).map(|v| v.as_slice())).collect();
-    if got.len() != runs {
-        bail!("point {key}: {} of {runs} runs recorded (are other shards still to run?)", got.len());
+/// The typed records of every run, or `None` when runs are missing and this process ran one shard.
+fn collect<P: Point, R: DeserializeOwned>(
+    table: &RunTable,
+    points: &[P],
+    keys: &[String],
+    runs: &(dyn Fn(&P) -> usize + Sync),
+    shard: Option<Shard>,
+) -> Result<Option<Results<P, R>>> {
+    let mut out = Vec::with_capacity(points.len());
+    for (point, key) in points.iter().zip(keys) {
+        let n = runs(point) as u64;
+        let recorded = table.get(key);
+        let mut records = Vec::with_capacity(n as usize);
+        for r in 0..n {
+            match recorded.and_then(|t| t.get(&r)) {
+                Some(v) => records.push(
+                    serde_json::from_value(v.clone())
+                        .with_context(|| format!("run {r} of point {key} in the journal does not read back"))?,
+                ),
+                None if shard.is_some() => return Ok(None),
+                None => bail!("point {key}: run {r} is missing from the journal (are other shards still to run?)"),
+            }
+        }
+        out.push((point.clone(), records));
     }
-    Ok(got)
+    Ok(Some(Results { points: out }))
 }
 
 /// What a run of an experiment writes into `manifest.json`.
@@ -243,25 +328,41 @@ mod tests {
         assert!("2".parse::<Shard>().is_err());
     }
 
+    #[derive(Clone, Debug, PartialEq)]
+    struct Key(&'static str);
+    impl Point for Key {
+        fn key(&self) -> String {
+            self.0.to_string()
+        }
+    }
+
     #[test]
     fn execute_resumes_and_shards_merge() {
         let dir = std::env::temp_dir().join(format!("mcl-sim-runner-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let points = vec!["a".to_string(), "b".to_string()];
+        let points = vec![Key("a"), Key("b")];
         let calls = AtomicUsize::new(0);
-        let f = |k: &str, r: u64| {
+        let f = |k: &Key, r: u64| {
             calls.fetch_add(1, Ordering::SeqCst);
-            Ok(vec![point_hash(k) as f64 % 7.0 + r as f64])
+            Ok(point_hash(k.0) as f64 % 7.0 + r as f64)
         };
-        let t0 = execute(&dir, &points, 4, Some(Shard { index: 0, count: 2 }), f).unwrap();
+        let four = |_: &Key| 4;
+        let t0: Option<Results<Key, f64>> =
+            execute(&dir, &points, &four, Some(Shard { index: 0, count: 2 }), f).unwrap();
         assert_eq!(calls.load(Ordering::SeqCst), 4);
-        assert!(runs_of(&t0, "a", 4).is_err(), "half the runs are missing");
-        let t1 = execute(&dir, &points, 4, Some(Shard { index: 1, count: 2 }), f).unwrap();
+        assert!(t0.is_none(), "half the runs are missing");
+        let t1: Results<Key, f64> =
+            execute(&dir, &points, &four, Some(Shard { index: 1, count: 2 }), f).unwrap().unwrap();
         assert_eq!(calls.load(Ordering::SeqCst), 8);
-        assert_eq!(runs_of(&t1, "a", 4).unwrap().len(), 4);
-        // Everything is done: a plain run executes nothing.
-        let t2 = execute(&dir, &points, 4, None, f).unwrap();
+        assert_eq!(t1.of(&Key("a")).unwrap().len(), 4);
+        // Everything is done: a plain run executes nothing and reads the same records.
+        let t2: Results<Key, f64> = execute(&dir, &points, &four, None, f).unwrap().unwrap();
         assert_eq!(calls.load(Ordering::SeqCst), 8);
-        assert_eq!(t1, t2);
+        assert_eq!(t1.of(&Key("b")), t2.of(&Key("b")));
+        assert_eq!(t2.of(&Key("a")).unwrap()[3], point_hash("a") as f64 % 7.0 + 3.0);
+        // More runs than recorded and a run that fails: an error, not a silent gap.
+        let five = |_: &Key| 5;
+        let fails = |_: &Key, _: u64| -> Result<f64> { Err(anyhow!("not run")) };
+        assert!(execute::<Key, f64, _>(&dir, &points, &five, None, fails).is_err());
     }
 }

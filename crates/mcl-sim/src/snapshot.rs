@@ -8,7 +8,7 @@
 //! `sonar` as in `laser-kidnap` and `sonar-kidnap`, `ceiling` as in `ceiling`). PNGs are written atomically as
 //! `step-NNNN.png`, with `errors.csv` holding the position error after every step.
 
-use crate::experiments::common::{Csv, fmt};
+use crate::experiments::harness::{Csv, fmt};
 use crate::render::{Renderer, Scene, save_png};
 use crate::runner::point_hash;
 use anyhow::{Context, Result, bail};

@@ -32,6 +32,12 @@ pub fn summarize(values: &[f64]) -> Summary {
     Summary { n, mean, ci95, median }
 }
 
+/// The median of the finite values, NaN if there are none.
+pub fn median(values: &[f64]) -> f64 {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    mcl_filter::math::median_in_place(&mut v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -46,5 +52,7 @@ mod tests {
         assert!((s.ci95 - 1.96 * (5.0f64 / 3.0).sqrt() / 2.0).abs() < 1e-12);
         assert!(summarize(&[]).mean.is_nan());
         assert_eq!(summarize(&[7.0]).ci95, 0.0);
+        assert_eq!(median(&[3.0, f64::NAN, 1.0, 2.0]), 2.0);
+        assert!(median(&[f64::NAN]).is_nan());
     }
 }

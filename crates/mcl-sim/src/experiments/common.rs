@@ -1,12 +1,11 @@
-//! Flags shared by every experiment, the output folder, the configuration guard that keeps a resumed run from
-//! mixing in results of another configuration, and the writers of the final files.
+//! Flags shared by every experiment, the output folder, and the configuration guard that keeps a resumed run from
+//! mixing in results of another configuration.
 
 use crate::output::atomic_write;
-use crate::runner::{self, Manifest, Shard, Stopwatch};
+use crate::runner::Shard;
 use anyhow::{Context, Result, bail};
 use mcl_filter::{Algorithm, FilterParams};
 use serde::Serialize;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// Flags of `mcl experiment NAME`.
@@ -49,7 +48,7 @@ pub struct ExperimentArgs {
     pub map: Option<String>,
     /// How the filters of the laser, sonar and ceiling scenarios start: `uniform` (global localisation, the
     /// default) or `known` (tracking from the true start pose)
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = parse_start)]
     pub start: Option<mcl_scenarios::map_world::StartKind>,
     /// Discard the results of an earlier run in the output folder instead of resuming from them
     #[arg(long)]
@@ -63,6 +62,10 @@ pub struct ExperimentArgs {
 
 fn parse_algorithm(s: &str) -> Result<Algorithm, String> {
     s.parse::<Algorithm>().map_err(|e| e.to_string())
+}
+
+fn parse_start(s: &str) -> Result<mcl_scenarios::map_world::StartKind, String> {
+    s.parse()
 }
 
 fn serialize_algorithms<S: serde::Serializer>(a: &Option<Vec<Algorithm>>, s: S) -> Result<S::Ok, S::Error> {
@@ -96,7 +99,7 @@ impl ExperimentArgs {
 
     /// Where trained samplers are cached: `cache/` beside the output folders.
     pub fn cache_dir(&self, name: &str) -> PathBuf {
-        self.out_dir(name).parent().map_or_else(|| PathBuf::from("cache"), |p| p.join("cache"))
+        super::harness::cache_dir_of(&self.out_dir(name))
     }
 
     /// Checks the flags every experiment shares.
@@ -141,80 +144,6 @@ pub fn prepare_out_dir<C: Serialize>(dir: &Path, config: &C, fresh: bool) -> Res
     }
 }
 
-/// Writes the final `manifest.json`.
-pub fn finish_manifest<C: Serialize>(
-    dir: &Path,
-    name: &str,
-    config: C,
-    seed: u64,
-    runs: usize,
-    points: Vec<String>,
-    clock: &Stopwatch,
-) -> Result<()> {
-    let manifest = Manifest {
-        experiment: name.to_string(),
-        version: env!("CARGO_PKG_VERSION"),
-        git_revision: runner::git_revision(),
-        command_line: std::env::args().collect(),
-        config,
-        seed,
-        runs,
-        points,
-        machine: runner::Machine::current(),
-        elapsed_s: clock.seconds(),
-        finished_unix_s: runner::unix_now(),
-    };
-    runner::write_manifest(dir, &manifest)?;
-    Ok(())
-}
-
-/// A CSV table built in memory and written atomically.
-pub struct Csv {
-    text: String,
-}
-
-impl Csv {
-    /// A table with the given header.
-    pub fn new(columns: &[&str]) -> Self {
-        Self { text: format!("{}\n", columns.join(",")) }
-    }
-
-    /// Appends one row of already formatted cells.
-    pub fn row(&mut self, cells: &[String]) {
-        let _ = writeln!(self.text, "{}", cells.join(","));
-    }
-
-    /// Writes the table to `path` atomically.
-    pub fn write(&self, path: &Path) -> Result<()> {
-        atomic_write(path, self.text.as_bytes()).with_context(|| format!("writing {}", path.display()))
-    }
-}
-
-/// Formats a float with `digits` decimals, `nan` for NaN.
-pub fn fmt(v: f64, digits: usize) -> String {
-    if v.is_nan() { "nan".to_string() } else { format!("{v:.digits$}") }
-}
-
-/// One line of the acceptance checks in `summary.md`.
-pub struct Check {
-    /// What is checked, in words.
-    pub what: String,
-    /// Whether it holds.
-    pub holds: bool,
-    /// The measured figures behind it.
-    pub detail: String,
-}
-
-/// Renders checks as a markdown list.
-pub fn checks_markdown(checks: &[Check]) -> String {
-    let mut s = String::new();
-    for c in checks {
-        let mark = if c.holds { "holds" } else { "**does not hold**" };
-        let _ = writeln!(s, "- {} — {mark} ({})", c.what, c.detail);
-    }
-    s
-}
-
 /// Builds a laser or sonar world, saying on standard error whether its learned dual sampler was trained or read
 /// from the cache.
 pub fn range_world(
@@ -244,22 +173,6 @@ pub fn init_threads(threads: Option<usize>) {
     if let Some(n) = threads {
         let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
     }
-}
-
-/// Per-step summaries of a point whose runs recorded one value per step.
-pub fn per_step(table: &crate::output::RunTable, key: &str, runs: usize) -> Result<Vec<crate::stats::Summary>> {
-    let all = runner::runs_of(table, key, runs)?;
-    let steps = all.iter().map(|v| v.len()).min().unwrap_or(0);
-    Ok((0..steps).map(|t| crate::stats::summarize(&all.iter().map(|v| v[t]).collect::<Vec<f64>>())).collect())
-}
-
-/// Prints `summary.md` of a finished experiment to stdout and where the files are to stderr.
-pub fn print_summary(dir: &Path, name: &str, clock: &Stopwatch) -> Result<()> {
-    eprintln!("{name}: wrote {} ({:.0} s)", dir.display(), clock.seconds());
-    let summary = std::fs::read_to_string(dir.join("summary.md"))
-        .with_context(|| format!("reading {}", dir.join("summary.md").display()))?;
-    println!("{summary}");
-    Ok(())
 }
 
 /// Applies `KEY=VALUE` overrides to serialisable parameters: the value is read as JSON when it parses as JSON (a

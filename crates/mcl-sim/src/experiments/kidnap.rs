@@ -1,122 +1,57 @@
-//! `kidnap`: the article's Fig. 16 — localisation error against time when the robot, well localised, is teleported
-//! to a random pose (a uniformly random point of its circle) after step 100 of 200, for MCL, MCL with uniform random
-//! samples, Mixture-MCL, Augmented MCL and Sensor Resetting Localization, in the landmark scenario.
+//! The kidnap experiments: the localisation error against time when the robot, well localised, is carried away
+//! from its belief, for MCL, MCL with uniform random samples, Mixture-MCL, Augmented MCL and Sensor Resetting
+//! Localization.
 //!
-//! The article optimised the ratio of random samples beforehand; here the fraction of `mcl-random` and the threshold
-//! of `sensor-resetting` are tuned on separate seeds (a quarter as many runs, at least 20), choosing the value with
-//! the smallest mean error after the kidnapping, and the chosen values are reported; so is `recovery_alpha_fast` of
-//! Augmented MCL, with `recovery_alpha_slow` at 0.001 (Probabilistic Robotics' example value).
+//! - `kidnap`: the article's Fig. 16 in the landmark scenario: teleported to a uniformly random point of its
+//!   circle after step 100 of 200.
+//! - `laser-kidnap`, `sonar-kidnap`: §6.2 in simulation: a laser (or sonar) robot on a route through a map, with a
+//!   learned dual sampler, localising globally and then teleported to a random point of its route.
+//! - `ceiling`: Figs. 19 and 20 in simulation: vision-only localisation under a ceiling mosaic, with occluded
+//!   images and an injected odometry jump (a `time_s` column).
+//!
+//! The article optimised the ratio of random samples beforehand; here the fraction of `mcl-random`, the threshold
+//! of `sensor-resetting` and `recovery_alpha_fast` of Augmented MCL (with `recovery_alpha_slow` at 0.001,
+//! Probabilistic Robotics' example value) are tuned on separate seeds (a quarter as many runs, at least 20),
+//! choosing the value with the smallest mean error after the kidnapping, and the chosen values are reported.
 
-use super::common::{
-    Check, Csv, ExperimentArgs, checks_markdown, finish_manifest, fmt, init_threads, per_step, prepare_out_dir,
-    print_summary,
-};
-use crate::output::atomic_write;
+use super::common::ExperimentArgs;
+use super::harness::{Check, Csv, Experiment, Report, Stage, fmt};
+use super::labels::algorithm_label;
 use crate::plot::{LineChart, Series};
-use crate::runner::{self, Stopwatch, point_hash};
-use crate::stats::Summary;
-use anyhow::{Context, Result, anyhow, bail};
+use crate::runner::{Point, Results, point_hash};
+use crate::stats::{Summary, summarize};
+use anyhow::{Result, anyhow, bail};
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
+use mcl_scenarios::ceiling::{self, CeilingScenarioConfig};
 use mcl_scenarios::landmark::LandmarkConfig;
-use serde::Serialize;
+use mcl_scenarios::map_world::StartKind;
+use mcl_scenarios::range::{RangeScenarioConfig, RangeSensor};
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
+use std::marker::PhantomData;
 
-const NAME: &str = "kidnap";
-const STEPS: usize = 200;
-const KIDNAP_AFTER: usize = 100;
-const DEFAULT_NOISE: f64 = 0.2;
-const DEFAULT_RUNS: usize = 1000;
-const QUICK_RUNS: usize = 8;
 const RANDOM_FRACTIONS: [f64; 6] = [0.005, 0.01, 0.02, 0.05, 0.1, 0.2];
-/// Candidate thresholds of sensor resetting: ln of the mean likelihood below which samples are replaced (the
-/// bearing camera's likelihoods of a reading range from about e⁻⁸ when lost to e¹ when localised).
-const RESET_LOG_THRESHOLDS: [f64; 7] = [-8.0, -6.0, -4.0, -3.0, -2.0, -1.0, 0.0];
 /// Candidate α_fast of Augmented MCL (α_slow stays at 0.001).
 const AUGMENTED_ALPHA_FAST: [f64; 4] = [0.01, 0.03, 0.1, 0.3];
 
-/// What the runs depend on.
-#[derive(Clone, Debug, Serialize)]
-struct Config {
-    scenario: serde_json::Value,
-    filter: FilterParams,
-    algorithms: Vec<String>,
-    particles: usize,
-    random_fractions: Vec<f64>,
-    reset_log_thresholds: Vec<f64>,
-    augmented_alpha_fast: Vec<f64>,
-    tuning_runs: usize,
-    seed: u64,
+/// A world the kidnap experiments run filters in.
+pub trait KidnapWorld: Sync {
+    /// The error in cm after each step of a filter with `params` in run `r` of the worlds seeded by `master`; the
+    /// filter's own stream is seeded by the point's key.
+    fn errors(&self, params: &FilterParams, key: &str, r: u64, master: u64) -> Result<Vec<f64>>;
 }
 
-/// A filter variant: the algorithm and its tuned parameter.
-#[derive(Clone, Copy, Debug)]
-struct Variant {
-    algorithm: Algorithm,
-    parameter: Option<f64>,
-}
-
-impl Variant {
-    fn key(&self, prefix: &str, m: usize) -> String {
-        match self.parameter {
-            Some(v) => format!("{prefix}{}/{m}/{v}", self.algorithm.name()),
-            None => format!("{prefix}{}/{m}", self.algorithm.name()),
-        }
-    }
-
-    fn params(&self, base: &FilterParams, m: usize) -> FilterParams {
-        let mut p = FilterParams { algorithm: self.algorithm, particles: m, ..base.clone() };
-        match (self.algorithm, self.parameter) {
-            (Algorithm::McLRandom, Some(f)) => p.random_fraction = f,
-            (Algorithm::SensorResetting, Some(t)) => p.sensor_reset_log_threshold = t,
-            (Algorithm::Augmented, Some(a)) => {
-                p.recovery_alpha_slow = 0.001;
-                p.recovery_alpha_fast = a;
-            }
-            _ => {}
-        }
-        p
-    }
-}
-
-/// Runs the kidnap experiment in the landmark scenario.
-pub fn run(args: &ExperimentArgs) -> Result<()> {
-    args.validate()?;
-    let noise = match args.noise.as_deref() {
-        None => DEFAULT_NOISE,
-        Some([p]) => *p,
-        Some(_) => bail!("kidnap takes one noise level (--noise P)"),
-    };
-    let scenario = LandmarkConfig { noise, steps: STEPS, kidnap_after: Some(KIDNAP_AFTER), ..Default::default() };
-    let setup = KidnapSetup {
-        name: NAME,
-        heading: "the kidnapped robot problem",
-        title: format!("Kidnapped robot after step {KIDNAP_AFTER} (landmark scenario, {:.0}% noise)", noise * 100.0),
-        description: format!(
-            "Landmark scenario of SPEC §4 at {:.0}% noise; after step {KIDNAP_AFTER} the robot is teleported to a \
-             uniformly random point of its circle. The article (§6.1, 1000 runs): plain MCL fails entirely to \
-             recover, MCL with random samples recovers but inefficiently, and Mixture-MCL recovers fastest.",
-            noise * 100.0
-        ),
-        steps: STEPS,
-        kidnap_after: KIDNAP_AFTER,
-        default_runs: DEFAULT_RUNS,
-        quick_runs: QUICK_RUNS,
-        default_tuning_runs: None,
-        scenario: serde_json::to_value(&scenario)?,
-        reset_log_thresholds: RESET_LOG_THRESHOLDS.to_vec(),
-        seconds_per_step: None,
-    };
-    run_kidnap(args, &setup, |params, key, r, master| {
-        let world = scenario.simulate(&mut seeded_for(master, point_hash("world"), r))?;
-        Ok(scenario.run_filter(params, &world, seeded_for(master, point_hash(key), r))?)
-    })
+/// One kidnap experiment: its name, and how it builds its setup and world from the flags.
+pub trait KidnapKind: Sync {
+    /// The experiment's name.
+    const NAME: &'static str;
+    /// The setup and the world.
+    fn build(args: &ExperimentArgs) -> Result<(KidnapSetup, Box<dyn KidnapWorld>)>;
 }
 
 /// What distinguishes one kidnap experiment from another.
 pub struct KidnapSetup {
-    /// Experiment name (output folder, file names).
-    pub name: &'static str,
     /// Title of the figure.
     pub title: String,
     /// What the experiment is about, after its name in the summary's heading.
@@ -141,184 +76,341 @@ pub struct KidnapSetup {
     pub seconds_per_step: Option<f64>,
 }
 
-/// The kidnap experiment for any scenario: `run(params, point_key, run_index, master_seed)` simulates run
-/// `run_index` of the world seeded by `master_seed` and returns the error in cm after each step.
-pub fn run_kidnap<F>(args: &ExperimentArgs, setup: &KidnapSetup, run_filter: F) -> Result<()>
-where
-    F: Fn(&FilterParams, &str, u64, u64) -> Result<Vec<f64>> + Sync,
-{
-    let name = setup.name;
-    let (steps, kidnap_after) = (setup.steps, setup.kidnap_after);
-    args.validate()?;
-    init_threads(args.threads);
-    let clock = Stopwatch::start();
-    let runs = args.runs.unwrap_or(if args.quick { setup.quick_runs } else { setup.default_runs });
-    let tuning_runs =
-        if args.quick { (runs / 4).max(4) } else { setup.default_tuning_runs.unwrap_or((runs / 4).max(20)) };
-    let m = match args.particles.as_deref() {
-        None => 1000,
-        Some([m]) => *m,
-        Some(_) => bail!("{name} takes one particle count (--particles M)"),
-    };
-    let algorithms = args.algorithms.clone().unwrap_or_else(|| {
-        vec![Algorithm::Mcl, Algorithm::McLRandom, Algorithm::Mixture, Algorithm::Augmented, Algorithm::SensorResetting]
-    });
-    let filter = args.filter_params(&FilterParams::default())?;
-    ExperimentArgs::check_filter(&filter, &algorithms)?;
-    let (fractions, thresholds, alphas) = if args.quick {
-        let t = &setup.reset_log_thresholds;
-        (vec![0.01, 0.05], vec![t[t.len() / 3], t[2 * t.len() / 3]], vec![0.03, 0.3])
-    } else {
-        (RANDOM_FRACTIONS.to_vec(), setup.reset_log_thresholds.clone(), AUGMENTED_ALPHA_FAST.to_vec())
-    };
-    let dir = args.out_dir(name);
-    let config = Config {
-        scenario: setup.scenario.clone(),
-        filter: filter.clone(),
-        algorithms: algorithms.iter().map(|a| a.name().to_string()).collect(),
-        particles: m,
-        random_fractions: fractions.clone(),
-        reset_log_thresholds: thresholds.clone(),
-        augmented_alpha_fast: alphas.clone(),
-        tuning_runs,
-        seed: args.seed,
-    };
-    prepare_out_dir(&dir, &config, args.fresh)?;
-    let seed = args.seed;
-    // Tuning runs use another master seed, so they share no world with the evaluation runs.
-    let tuning_seed = seed ^ 0x7475_6e65_7475_6e65;
-    let run_variant = |variant: Variant, key: &str, r: u64, master: u64| -> Result<Vec<f64>> {
-        run_filter(&variant.params(&filter, m), key, r, master)
-    };
-    // 1. Tuning of the baselines that have a free parameter.
-    let mut tuned: BTreeMap<&'static str, f64> = BTreeMap::new();
-    let mut tuning_report = String::new();
-    for (alg, candidates) in
-        [(Algorithm::McLRandom, &fractions), (Algorithm::SensorResetting, &thresholds), (Algorithm::Augmented, &alphas)]
-    {
-        if !algorithms.contains(&alg) {
-            continue;
-        }
-        let variants: BTreeMap<String, Variant> = candidates
-            .iter()
-            .map(|&v| {
-                let var = Variant { algorithm: alg, parameter: Some(v) };
-                (var.key("tune/", m), var)
-            })
-            .collect();
-        let keys: Vec<String> = variants.keys().cloned().collect();
-        eprintln!("{name}: tuning {} on {} candidates × {tuning_runs} runs", alg.name(), keys.len());
-        let table = runner::execute(&dir, &keys, tuning_runs, args.shard, |key, r| {
-            let v = variants.get(key).ok_or_else(|| anyhow!("unknown point {key}"))?;
-            run_variant(*v, key, r, tuning_seed)
-        })?;
-        if args.shard.is_some() {
-            continue;
-        }
-        let mut best: Option<(f64, f64)> = None;
-        let _ = write!(tuning_report, "- `{}`: ", alg.name());
-        for (key, v) in &variants {
-            let curve = per_step(&table, key, tuning_runs)?;
-            let after = window_mean(&curve, kidnap_after + 1, steps);
-            let _ = write!(tuning_report, "{} → {:.1} cm; ", short(v.parameter.unwrap_or(f64::NAN)), after);
-            if best.is_none_or(|(_, b)| after < b) {
-                best = Some((v.parameter.unwrap_or(f64::NAN), after));
-            }
-        }
-        let (value, err) = best.ok_or_else(|| anyhow!("no tuning candidates"))?;
-        let _ = writeln!(
-            tuning_report,
-            "chosen **{}** ({err:.1} cm over steps {}–{steps}).",
-            short(value),
-            kidnap_after + 1
-        );
-        tuned.insert(alg.name(), value);
-    }
-    if args.shard.is_some() {
-        // The evaluation needs the tuned values, which need every tuning shard: run the shards, then once without.
-        eprintln!("{name}: tuning shard done; run every shard, then once without --shard to tune and evaluate");
-        return Ok(());
-    }
-
-    // 2. Evaluation.
-    let variants: Vec<Variant> =
-        algorithms.iter().map(|&a| Variant { algorithm: a, parameter: tuned.get(a.name()).copied() }).collect();
-    let by_key: BTreeMap<String, Variant> = variants.iter().map(|v| (v.key("", m), *v)).collect();
-    let keys: Vec<String> = variants.iter().map(|v| v.key("", m)).collect();
-    eprintln!(
-        "{name}: {} algorithms × {runs} runs{} of {steps} steps",
-        keys.len(),
-        if runs == 1000 { " (the article's scale)" } else { "" }
-    );
-    let table = runner::execute(&dir, &keys, runs, None, |key, r| {
-        let v = by_key.get(key).ok_or_else(|| anyhow!("unknown point {key}"))?;
-        run_variant(*v, key, r, seed)
-    })?;
-    let curves: Vec<(Variant, Vec<Summary>)> =
-        variants.iter().map(|v| Ok((*v, per_step(&table, &v.key("", m), runs)?))).collect::<Result<_>>()?;
-
-    let mut columns = vec!["algorithm", "particles", "step", "runs", "mean_error_cm", "ci95_cm", "parameter"];
-    if setup.seconds_per_step.is_some() {
-        columns.push("time_s");
-    }
-    let mut csv = Csv::new(&columns);
-    for (v, curve) in &curves {
-        for (t, s) in curve.iter().enumerate() {
-            let mut row = vec![
-                v.algorithm.name().to_string(),
-                m.to_string(),
-                (t + 1).to_string(),
-                s.n.to_string(),
-                fmt(s.mean, 2),
-                fmt(s.ci95, 2),
-                v.parameter.map_or_else(String::new, |p| p.to_string()),
-            ];
-            if let Some(dt) = setup.seconds_per_step {
-                row.push(fmt((t + 1) as f64 * dt, 2));
-            }
-            csv.row(&row);
-        }
-    }
-    csv.write(&dir.join(format!("{name}.csv")))?;
-    let chart = LineChart {
-        title: setup.title.clone(),
-        x_label: if setup.seconds_per_step.is_some() { "time [s]".into() } else { "step".into() },
-        y_label: "error [cm]".into(),
-        series: curves
-            .iter()
-            .map(|(v, curve)| Series {
-                name: label(v),
-                points: curve
-                    .iter()
-                    .enumerate()
-                    .map(|(t, s)| ((t + 1) as f64 * setup.seconds_per_step.unwrap_or(1.0), s.mean, 0.0))
-                    .collect(),
-                thick: v.algorithm == Algorithm::Mixture,
-                dashed: false,
-            })
-            .collect(),
-        log_x: false,
-        log_y: false,
-        marker_x: Some((kidnap_after as f64 + 0.5) * setup.seconds_per_step.unwrap_or(1.0)),
-    };
-    chart.save_png(&dir.join(format!("{name}.png")), 900, 600)?;
-    chart.save_svg(&dir.join(format!("{name}.svg")), 900, 600)?;
-
-    let summary = summary_markdown(setup, &curves, runs, m, &tuning_report);
-    atomic_write(&dir.join("summary.md"), summary.as_bytes()).context("writing summary.md")?;
-    finish_manifest(&dir, name, (&config, &tuned), seed, runs, keys, &clock)?;
-    print_summary(&dir, name, &clock)
+/// A filter variant: the algorithm and its tuned parameter, at the experiment's particle count.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Variant {
+    /// The algorithm.
+    pub algorithm: Algorithm,
+    /// Its tuned parameter (random fraction, reset threshold, α_fast), if it has one.
+    pub parameter: Option<f64>,
+    /// Particles.
+    pub particles: usize,
+    /// A tuning point (seeded apart from the evaluation).
+    pub tuning: bool,
 }
 
-fn label(v: &Variant) -> String {
-    match v.algorithm {
-        Algorithm::Mcl => "MCL".to_string(),
-        Algorithm::McLRandom => format!("MCL + random samples ({}%)", v.parameter.unwrap_or(0.0) * 100.0),
-        Algorithm::Mixture => "Mixture-MCL".to_string(),
-        Algorithm::Augmented => format!("Augmented MCL (α_fast {})", v.parameter.unwrap_or(0.1)),
-        Algorithm::SensorResetting => "Sensor Resetting".to_string(),
-        Algorithm::Mixture2 => "Mixture-MCL (approach 2)".to_string(),
-        other => other.name().to_string(),
+impl Point for Variant {
+    fn key(&self) -> String {
+        let prefix = if self.tuning { "tune/" } else { "" };
+        let (name, m) = (self.algorithm.name(), self.particles);
+        match self.parameter {
+            Some(v) => format!("{prefix}{name}/{m}/{v}"),
+            None => format!("{prefix}{name}/{m}"),
+        }
+    }
+}
+
+impl Variant {
+    fn params(&self, base: &FilterParams) -> FilterParams {
+        let mut p = FilterParams { algorithm: self.algorithm, particles: self.particles, ..base.clone() };
+        match (self.algorithm, self.parameter) {
+            (Algorithm::McLRandom, Some(f)) => p.random_fraction = f,
+            (Algorithm::SensorResetting, Some(t)) => p.sensor_reset_log_threshold = t,
+            (Algorithm::Augmented, Some(a)) => {
+                p.recovery_alpha_slow = 0.001;
+                p.recovery_alpha_fast = a;
+            }
+            _ => {}
+        }
+        p
+    }
+
+    fn label(&self) -> String {
+        match (self.algorithm, self.parameter) {
+            (Algorithm::McLRandom, p) => format!("MCL + random samples ({}%)", p.unwrap_or(0.0) * 100.0),
+            (Algorithm::Augmented, p) => format!("Augmented MCL (α_fast {})", p.unwrap_or(0.1)),
+            (a, _) => algorithm_label(a).to_string(),
+        }
+    }
+}
+
+/// One run: the error after each step.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Curve {
+    /// Distance between the estimate and the truth after each step, cm.
+    #[serde(with = "crate::output::floats")]
+    pub errors_cm: Vec<f64>,
+}
+
+/// What the runs depend on.
+#[derive(Clone, Debug, Serialize)]
+pub struct Config {
+    scenario: serde_json::Value,
+    filter: FilterParams,
+    algorithms: Vec<String>,
+    particles: usize,
+    random_fractions: Vec<f64>,
+    reset_log_thresholds: Vec<f64>,
+    augmented_alpha_fast: Vec<f64>,
+    tuning_runs: usize,
+    seed: u64,
+}
+
+/// A kidnap experiment of kind `K`.
+pub struct KidnapExperiment<K> {
+    setup: KidnapSetup,
+    world: Box<dyn KidnapWorld>,
+    config: Config,
+    algorithms: Vec<Algorithm>,
+    runs: usize,
+    tuned: BTreeMap<&'static str, f64>,
+    tuning_report: String,
+    kind: PhantomData<K>,
+}
+
+impl<K: KidnapKind> Experiment for KidnapExperiment<K> {
+    const NAME: &'static str = K::NAME;
+    type Config = Config;
+    type Point = Variant;
+    type Record = Curve;
+
+    fn plan(args: &ExperimentArgs) -> Result<Self> {
+        let (setup, world) = K::build(args)?;
+        let runs = args.runs.unwrap_or(if args.quick { setup.quick_runs } else { setup.default_runs });
+        let tuning_runs =
+            if args.quick { (runs / 4).max(4) } else { setup.default_tuning_runs.unwrap_or((runs / 4).max(20)) };
+        let particles = match args.particles.as_deref() {
+            None => 1000,
+            Some([m]) => *m,
+            Some(_) => bail!("{} takes one particle count (--particles M)", K::NAME),
+        };
+        let algorithms = args.algorithms.clone().unwrap_or_else(|| {
+            vec![
+                Algorithm::Mcl,
+                Algorithm::McLRandom,
+                Algorithm::Mixture,
+                Algorithm::Augmented,
+                Algorithm::SensorResetting,
+            ]
+        });
+        let filter = args.filter_params(&FilterParams::default())?;
+        ExperimentArgs::check_filter(&filter, &algorithms)?;
+        let (random_fractions, reset_log_thresholds, augmented_alpha_fast) = if args.quick {
+            let t = &setup.reset_log_thresholds;
+            (vec![0.01, 0.05], vec![t[t.len() / 3], t[2 * t.len() / 3]], vec![0.03, 0.3])
+        } else {
+            (RANDOM_FRACTIONS.to_vec(), setup.reset_log_thresholds.clone(), AUGMENTED_ALPHA_FAST.to_vec())
+        };
+        let config = Config {
+            scenario: setup.scenario.clone(),
+            filter,
+            algorithms: algorithms.iter().map(|a| a.name().to_string()).collect(),
+            particles,
+            random_fractions,
+            reset_log_thresholds,
+            augmented_alpha_fast,
+            tuning_runs,
+            seed: args.seed,
+        };
+        let tuned = BTreeMap::new();
+        Ok(Self { setup, world, config, algorithms, runs, tuned, tuning_report: String::new(), kind: PhantomData })
+    }
+
+    fn config(&self) -> &Config {
+        &self.config
+    }
+
+    fn prepare(&mut self, stage: &Stage<'_>) -> Result<bool> {
+        let c = &self.config;
+        let candidates = [
+            (Algorithm::McLRandom, c.random_fractions.clone()),
+            (Algorithm::SensorResetting, c.reset_log_thresholds.clone()),
+            (Algorithm::Augmented, c.augmented_alpha_fast.clone()),
+        ];
+        let mut complete = true;
+        for (algorithm, values) in candidates {
+            if self.algorithms.contains(&algorithm) {
+                complete &= self.tune(stage, algorithm, &values)?;
+            }
+        }
+        Ok(complete)
+    }
+
+    fn points(&self) -> Vec<Variant> {
+        let m = self.config.particles;
+        self.algorithms
+            .iter()
+            .map(|&a| Variant {
+                algorithm: a,
+                parameter: self.tuned.get(a.name()).copied(),
+                particles: m,
+                tuning: false,
+            })
+            .collect()
+    }
+
+    fn runs(&self, _point: &Variant) -> usize {
+        self.runs
+    }
+
+    fn run(&self, v: &Variant, r: u64) -> Result<Curve> {
+        let master = if v.tuning { tuning_seed(self.config.seed) } else { self.config.seed };
+        let errors_cm = self.world.errors(&v.params(&self.config.filter), &v.key(), r, master)?;
+        Ok(Curve { errors_cm })
+    }
+
+    fn report(&self, results: &Results<Variant, Curve>, out: &mut Report) -> Result<()> {
+        let curves: Vec<(Variant, Vec<Summary>)> = results.iter().map(|(v, runs)| (*v, per_step(runs))).collect();
+        out.csv(None, &self.csv(&curves))?;
+        out.figure(None, &self.chart(&curves), (900, 600))?;
+        out.summary(&self.markdown(&curves));
+        out.checks("The article's findings, checked on these runs", &self.checks(&curves));
+        Ok(())
+    }
+
+    fn manifest_extra(&self) -> serde_json::Value {
+        serde_json::json!({ "tuned": self.tuned })
+    }
+}
+
+/// Tuning runs use another master seed, so they share no world with the evaluation runs.
+fn tuning_seed(seed: u64) -> u64 {
+    seed ^ 0x7475_6e65_7475_6e65
+}
+
+/// Per-step summaries of runs that recorded the error after each step.
+pub fn per_step(runs: &[Curve]) -> Vec<Summary> {
+    let steps = runs.iter().map(|c| c.errors_cm.len()).min().unwrap_or(0);
+    (0..steps).map(|t| summarize(&runs.iter().map(|c| c.errors_cm[t]).collect::<Vec<f64>>())).collect()
+}
+
+impl<K: KidnapKind> KidnapExperiment<K> {
+    /// Tunes one baseline on separate seeds; `false` when this process ran one shard of the tuning.
+    fn tune(&mut self, stage: &Stage<'_>, algorithm: Algorithm, values: &[f64]) -> Result<bool> {
+        let m = self.config.particles;
+        let mut variants: Vec<Variant> =
+            values.iter().map(|&v| Variant { algorithm, parameter: Some(v), particles: m, tuning: true }).collect();
+        // Candidates in the order of their keys; the first of equally good ones wins.
+        variants.sort_by_key(|v| v.key());
+        let what = format!("tuning {} on {} candidates", algorithm.name(), variants.len());
+        let Some(results) = stage.execute(&what, &variants, self.config.tuning_runs, |v, r| self.run(v, r))? else {
+            return Ok(false);
+        };
+        let (after, end) = (self.setup.kidnap_after + 1, self.setup.steps);
+        let mut best: Option<(f64, f64)> = None;
+        let _ = write!(self.tuning_report, "- `{}`: ", algorithm.name());
+        for (v, runs) in results.iter() {
+            let error = window_mean(&per_step(runs), after, end);
+            let value = v.parameter.unwrap_or(f64::NAN);
+            let _ = write!(self.tuning_report, "{} → {error:.1} cm; ", short(value));
+            if best.is_none_or(|(_, b)| error < b) {
+                best = Some((value, error));
+            }
+        }
+        let (value, error) = best.ok_or_else(|| anyhow!("no tuning candidates"))?;
+        let _ = writeln!(self.tuning_report, "chosen **{}** ({error:.1} cm over steps {after}–{end}).", short(value));
+        self.tuned.insert(algorithm.name(), value);
+        Ok(true)
+    }
+
+    fn csv(&self, curves: &[(Variant, Vec<Summary>)]) -> Csv {
+        let mut columns = vec!["algorithm", "particles", "step", "runs", "mean_error_cm", "ci95_cm", "parameter"];
+        if self.setup.seconds_per_step.is_some() {
+            columns.push("time_s");
+        }
+        let mut csv = Csv::new(&columns);
+        for (v, curve) in curves {
+            for (t, s) in curve.iter().enumerate() {
+                let mut row = vec![
+                    v.algorithm.name().to_string(),
+                    v.particles.to_string(),
+                    (t + 1).to_string(),
+                    s.n.to_string(),
+                    fmt(s.mean, 2),
+                    fmt(s.ci95, 2),
+                    v.parameter.map_or_else(String::new, |p| p.to_string()),
+                ];
+                if let Some(dt) = self.setup.seconds_per_step {
+                    row.push(fmt((t + 1) as f64 * dt, 2));
+                }
+                csv.row(&row);
+            }
+        }
+        csv
+    }
+
+    fn chart(&self, curves: &[(Variant, Vec<Summary>)]) -> LineChart {
+        let dt = self.setup.seconds_per_step.unwrap_or(1.0);
+        LineChart {
+            title: self.setup.title.clone(),
+            x_label: if self.setup.seconds_per_step.is_some() { "time [s]".into() } else { "step".into() },
+            y_label: "error [cm]".into(),
+            series: curves
+                .iter()
+                .map(|(v, curve)| Series {
+                    name: v.label(),
+                    points: curve.iter().enumerate().map(|(t, s)| ((t + 1) as f64 * dt, s.mean, 0.0)).collect(),
+                    thick: v.algorithm == Algorithm::Mixture,
+                    dashed: false,
+                })
+                .collect(),
+            log_x: false,
+            log_y: false,
+            marker_x: Some((self.setup.kidnap_after as f64 + 0.5) * dt),
+        }
+    }
+
+    /// The windows of the summary: the 20 steps before the kidnapping, everything after it, the last 20 steps.
+    fn windows(&self) -> [(usize, usize); 3] {
+        let (steps, after) = (self.setup.steps, self.setup.kidnap_after);
+        [(after - 19, after), (after + 1, steps), (steps - 19, steps)]
+    }
+
+    fn markdown(&self, curves: &[(Variant, Vec<Summary>)]) -> String {
+        let (steps, after) = (self.setup.steps, self.setup.kidnap_after);
+        let mut s = String::new();
+        let _ = writeln!(s, "# {}: {}\n", K::NAME, self.setup.heading);
+        let m = self.config.particles;
+        let _ = writeln!(s, "{} m = {m}, {} runs of {steps} steps per algorithm.\n", self.setup.description, self.runs);
+        if !self.tuning_report.is_empty() {
+            let _ = writeln!(s, "Tuned on separate seeds (mean error over steps {}–{steps}):\n", after + 1);
+            let _ = writeln!(s, "{}", self.tuning_report);
+        }
+        let [pre, post, end] = self.windows();
+        let _ = writeln!(
+            s,
+            "| algorithm | mean error {}–{} [cm] | mean error {}–{} [cm] | mean error {}–{} [cm] | steps to get back \
+             to 1.5× the pre-kidnap level |",
+            pre.0, pre.1, post.0, post.1, end.0, end.1
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|");
+        for (v, c) in curves {
+            let back =
+                recovery_step(c, after).map_or_else(|| format!("not within {steps}"), |t| format!("{}", t - after));
+            let [a, b, e] = [pre, post, end].map(|w| window_mean(c, w.0, w.1));
+            let _ = writeln!(s, "| {} | {a:.1} | {b:.1} | {e:.1} | {back} |", v.label());
+        }
+        s
+    }
+
+    fn checks(&self, curves: &[(Variant, Vec<Summary>)]) -> Vec<Check> {
+        let [pre, _, end] = self.windows();
+        let find = |a: Algorithm| curves.iter().find(|(v, _)| v.algorithm == a).map(|(_, c)| c);
+        let mut checks = Vec::new();
+        if let Some(c) = find(Algorithm::Mcl) {
+            let (before, after) = (window_mean(c, pre.0, pre.1), window_mean(c, end.0, end.1));
+            checks.push(Check {
+                what: format!(
+                    "plain MCL has not recovered by step {}: its mean error over steps {}–{} is more than twice its \
+                     mean over {}–{}",
+                    self.setup.steps, end.0, end.1, pre.0, pre.1
+                ),
+                holds: after > 2.0 * before,
+                detail: format!("{after:.1} vs {before:.1} cm"),
+            });
+        }
+        if let Some(c) = find(Algorithm::Mixture) {
+            let (before, after) = (window_mean(c, pre.0, pre.1), window_mean(c, end.0, end.1));
+            checks.push(Check {
+                what: format!(
+                    "Mixture-MCL has recovered: its mean over {}–{} is within 1.5× of its mean over {}–{}",
+                    end.0, end.1, pre.0, pre.1
+                ),
+                holds: after <= 1.5 * before,
+                detail: format!("{after:.1} vs {before:.1} cm"),
+            });
+        }
+        checks
     }
 }
 
@@ -346,73 +438,230 @@ fn recovery_step(curve: &[Summary], kidnap_after: usize) -> Option<usize> {
     None
 }
 
-fn summary_markdown(
-    setup: &KidnapSetup,
-    curves: &[(Variant, Vec<Summary>)],
-    runs: usize,
-    m: usize,
-    tuning: &str,
-) -> String {
-    let (steps, kidnap_after) = (setup.steps, setup.kidnap_after);
-    let mut s = String::new();
-    let _ = writeln!(s, "# {}: {}\n", setup.name, setup.heading);
-    let _ = writeln!(s, "{} m = {m}, {runs} runs of {steps} steps per algorithm.\n", setup.description);
-    if !tuning.is_empty() {
-        let _ =
-            writeln!(s, "Tuned on separate seeds (mean error over steps {}–{steps}):\n\n{tuning}", kidnap_after + 1);
-    }
-    let (pre, post, end) = ((kidnap_after - 19, kidnap_after), (kidnap_after + 1, steps), (steps - 19, steps));
-    let _ = writeln!(
-        s,
-        "| algorithm | mean error {}–{} [cm] | mean error {}–{} [cm] | mean error {}–{} [cm] | steps to get back to 1.5× the pre-kidnap level |",
-        pre.0, pre.1, post.0, post.1, end.0, end.1
-    );
-    let _ = writeln!(s, "|---|---|---|---|---|");
-    for (v, c) in curves {
-        let back = recovery_step(c, kidnap_after)
-            .map_or_else(|| format!("not within {steps}"), |t| format!("{}", t - kidnap_after));
-        let _ = writeln!(
-            s,
-            "| {} | {:.1} | {:.1} | {:.1} | {back} |",
-            label(v),
-            window_mean(c, pre.0, pre.1),
-            window_mean(c, post.0, post.1),
-            window_mean(c, end.0, end.1)
-        );
-    }
-    let mut checks = Vec::new();
-    let find = |a: Algorithm| curves.iter().find(|(v, _)| v.algorithm == a).map(|(_, c)| c);
-    if let Some(c) = find(Algorithm::Mcl) {
-        let (before, after) = (window_mean(c, pre.0, pre.1), window_mean(c, end.0, end.1));
-        checks.push(Check {
-            what: format!(
-                "plain MCL has not recovered by step {steps}: its mean error over steps {}–{} is more than twice its mean over {}–{}",
-                end.0, end.1, pre.0, pre.1
-            ),
-            holds: after > 2.0 * before,
-            detail: format!("{after:.1} vs {before:.1} cm"),
-        });
-    }
-    if let Some(c) = find(Algorithm::Mixture) {
-        let (before, after) = (window_mean(c, pre.0, pre.1), window_mean(c, end.0, end.1));
-        checks.push(Check {
-            what: format!(
-                "Mixture-MCL has recovered: its mean over {}–{} is within 1.5× of its mean over {}–{}",
-                end.0, end.1, pre.0, pre.1
-            ),
-            holds: after <= 1.5 * before,
-            detail: format!("{after:.1} vs {before:.1} cm"),
-        });
-    }
-    if !checks.is_empty() {
-        let _ = writeln!(s, "\n## The article's findings, checked on these runs\n");
-        s.push_str(&checks_markdown(&checks));
-    }
-    s
-}
-
 /// A parameter value for the summary: at most four decimals, without trailing zeros (the exact value is in the CSV).
 fn short(v: f64) -> String {
     let s = format!("{v:.4}");
     if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s }
+}
+
+/// One noise level from `--noise`, or the default.
+fn one_noise(args: &ExperimentArgs, name: &str, default: f64) -> Result<f64> {
+    match args.noise.as_deref() {
+        None => Ok(default),
+        Some([p]) => Ok(*p),
+        Some(_) => bail!("{name} takes one noise level (--noise P)"),
+    }
+}
+
+/// `kidnap`: the landmark scenario (Fig. 16).
+pub struct Landmark;
+
+impl KidnapWorld for LandmarkConfig {
+    fn errors(&self, params: &FilterParams, key: &str, r: u64, master: u64) -> Result<Vec<f64>> {
+        let world = self.simulate(&mut seeded_for(master, point_hash("world"), r))?;
+        Ok(self.run_filter(params, &world, seeded_for(master, point_hash(key), r))?)
+    }
+}
+
+impl KidnapKind for Landmark {
+    const NAME: &'static str = "kidnap";
+
+    fn build(args: &ExperimentArgs) -> Result<(KidnapSetup, Box<dyn KidnapWorld>)> {
+        const STEPS: usize = 200;
+        const KIDNAP_AFTER: usize = 100;
+        let noise = one_noise(args, Self::NAME, 0.2)?;
+        let scenario = LandmarkConfig { noise, steps: STEPS, kidnap_after: Some(KIDNAP_AFTER), ..Default::default() };
+        let setup = KidnapSetup {
+            heading: "the kidnapped robot problem",
+            title: format!(
+                "Kidnapped robot after step {KIDNAP_AFTER} (landmark scenario, {:.0}% noise)",
+                noise * 100.0
+            ),
+            description: format!(
+                "Landmark scenario (docs/experiments.md) at {:.0}% noise; after step {KIDNAP_AFTER} the robot is \
+                 teleported to a uniformly random point of its circle. The article (§6.1, 1000 runs): plain MCL \
+                 fails entirely to recover, MCL with random samples recovers but inefficiently, and Mixture-MCL \
+                 recovers fastest.",
+                noise * 100.0
+            ),
+            steps: STEPS,
+            kidnap_after: KIDNAP_AFTER,
+            default_runs: 1000,
+            quick_runs: 8,
+            default_tuning_runs: None,
+            scenario: serde_json::to_value(&scenario)?,
+            // The bearing camera's likelihoods of a reading range from about e⁻⁸ when lost to e¹ when localised.
+            reset_log_thresholds: vec![-8.0, -6.0, -4.0, -3.0, -2.0, -1.0, 0.0],
+            seconds_per_step: None,
+        };
+        Ok((setup, Box::new(scenario)))
+    }
+}
+
+/// A map scenario's world, run as the kidnap experiments run theirs.
+struct MapKidnapWorld<W>(W);
+
+macro_rules! map_kidnap_world {
+    ($world:ty) => {
+        impl KidnapWorld for MapKidnapWorld<$world> {
+            fn errors(&self, params: &FilterParams, key: &str, r: u64, master: u64) -> Result<Vec<f64>> {
+                let w = self.0.simulate(&mut seeded_for(master, point_hash("world"), r))?;
+                Ok(self.0.run_filter(params, &w, seeded_for(master, point_hash(key), r))?)
+            }
+        }
+    };
+}
+map_kidnap_world!(mcl_scenarios::range::RangeWorld);
+map_kidnap_world!(mcl_scenarios::ceiling::CeilingWorld);
+
+/// `laser-kidnap`: a laser robot in a map.
+pub struct Laser;
+/// `sonar-kidnap`: a sonar robot in a map.
+pub struct Sonar;
+
+impl KidnapKind for Laser {
+    const NAME: &'static str = "laser-kidnap";
+    fn build(args: &ExperimentArgs) -> Result<(KidnapSetup, Box<dyn KidnapWorld>)> {
+        map_kidnap(args, RangeSensor::Laser, Self::NAME)
+    }
+}
+
+impl KidnapKind for Sonar {
+    const NAME: &'static str = "sonar-kidnap";
+    fn build(args: &ExperimentArgs) -> Result<(KidnapSetup, Box<dyn KidnapWorld>)> {
+        map_kidnap(args, RangeSensor::Sonar, Self::NAME)
+    }
+}
+
+fn map_kidnap(args: &ExperimentArgs, sensor: RangeSensor, name: &str) -> Result<(KidnapSetup, Box<dyn KidnapWorld>)> {
+    let noise = one_noise(args, name, 0.1)?;
+    let mut cfg = RangeScenarioConfig::new(sensor, noise);
+    if let Some(map) = &args.map {
+        cfg.map = map.clone();
+    }
+    let (steps, kidnap_after) = if args.quick { (80, 40) } else { (200, 100) };
+    cfg.run.steps = steps;
+    cfg.run.kidnap_after = Some(kidnap_after);
+    if let Some(start) = args.start {
+        cfg.run.start = start;
+    }
+    if args.quick {
+        cfg.training_scans = 20_000;
+        cfg.table_bins = 90;
+        cfg.route.waypoints = 6;
+    }
+    let world = super::common::range_world(&cfg, &args.cache_dir(name))?;
+    // Sensor resetting's thresholds on this sensor's likelihood scale: below the median log mean likelihood of a
+    // localised filter by 2 … 160 nats.
+    let localised = world.localised_log_likelihood(2, args.seed)?;
+    let reset_log_thresholds = [2.0, 5.0, 10.0, 20.0, 40.0, 80.0, 160.0].iter().map(|d| localised - d).collect();
+    let (what, short_name) = match sensor {
+        RangeSensor::Laser => (format!("a {}-beam laser", cfg.laser_beams), "laser"),
+        RangeSensor::Sonar => ("a ring of 12 sonars".to_string(), "sonar"),
+    };
+    let start = match cfg.run.start {
+        StartKind::Uniform => "from uniform over the free space (global localisation)",
+        StartKind::Known => "from the true pose (tracking)",
+    };
+    let setup = KidnapSetup {
+        heading: "the kidnapped robot problem",
+        title: format!(
+            "Kidnapped {short_name} robot after step {kidnap_after} (map {}, {:.0}% noise)",
+            cfg.map,
+            noise * 100.0
+        ),
+        description: format!(
+            "A robot with {what} at {:.0}% noise (σ_hit = {:.0} cm) on a {:.0} m route through the `{}` map, \
+             starting {start} with a learned dual sampler ({:?} features, {} training scans); after step \
+             {kidnap_after} it is teleported to a uniformly random point of its route. The article (§6.2, the \
+             Minerva laser data): Mixture-MCL recovers from kidnapping faster than MCL, even with random samples.",
+            noise * 100.0,
+            noise * 100.0,
+            world.route.length(),
+            cfg.map,
+            cfg.features,
+            cfg.training_scans
+        ),
+        steps,
+        kidnap_after,
+        default_runs: 200,
+        quick_runs: 3,
+        default_tuning_runs: Some(20),
+        scenario: serde_json::to_value(&cfg)?,
+        reset_log_thresholds,
+        seconds_per_step: None,
+    };
+    Ok((setup, Box::new(MapKidnapWorld(world))))
+}
+
+/// `ceiling`: vision-only localisation under a ceiling mosaic with an odometry jump.
+pub struct Ceiling;
+
+impl KidnapKind for Ceiling {
+    const NAME: &'static str = "ceiling";
+
+    fn build(args: &ExperimentArgs) -> Result<(KidnapSetup, Box<dyn KidnapWorld>)> {
+        let cfg = ceiling_config(args)?;
+        let jump_after = cfg.run.odometry_jump.map_or(cfg.run.steps / 2, |(t, _)| t);
+        let world = ceiling::build(&cfg)?;
+        let algorithms_note = if args.algorithms.is_none() {
+            " (MCL, MCL + random samples, Mixture-MCL, Augmented MCL, Sensor Resetting)"
+        } else {
+            ""
+        };
+        let dt = cfg.seconds_per_step;
+        let start = match cfg.run.start {
+            StartKind::Uniform => "uniform over the free space",
+            StartKind::Known => "at its true pose",
+        };
+        let setup = KidnapSetup {
+            heading: "vision-only localisation under a ceiling, with an odometry jump",
+            title: format!("Ceiling camera, odometry jump at {:.0} s (museum, simulated)", jump_after as f64 * dt),
+            description: format!(
+                "A robot on a {:.0} m route under the museum ceiling mosaic, one image every {dt} s, seeing only the \
+                 mean brightness of a {}×{}-pixel window (σ = {}, {:.0}% occluded images); it starts {start}. After \
+                 {:.0} s the odometry reports a spurious jump of 3 m and 60° (§6.3). The article (Fig. 20, one real \
+                 run of 4,000 s): plain MCL does not recover from the jump, Mixture-MCL does, and MCL with random \
+                 samples does about as well as Mixture-MCL{algorithms_note}.",
+                world.route.length(),
+                cfg.camera.window_px,
+                cfg.camera.window_px,
+                cfg.camera.sigma,
+                cfg.camera.z_occlusion * 100.0,
+                jump_after as f64 * dt
+            ),
+            steps: cfg.run.steps,
+            kidnap_after: jump_after,
+            default_runs: 100,
+            quick_runs: 3,
+            default_tuning_runs: Some(10),
+            scenario: serde_json::to_value(&cfg)?,
+            // A localised filter's mean likelihood is p(o | x) ≈ 1/(σ√2π) ≈ e²; thresholds below it.
+            reset_log_thresholds: vec![-4.0, -2.0, -1.0, 0.0, 0.5, 1.0, 1.5],
+            seconds_per_step: Some(dt),
+        };
+        Ok((setup, Box::new(MapKidnapWorld(world))))
+    }
+}
+
+fn ceiling_config(args: &ExperimentArgs) -> Result<CeilingScenarioConfig> {
+    let mut cfg = CeilingScenarioConfig::default();
+    if let Some(map) = &args.map {
+        if map != "museum" {
+            bail!("--map for the ceiling experiment needs a mosaic registered to it; only the built-in museum has one");
+        }
+        cfg.map = map.clone();
+    }
+    if args.noise.is_some() {
+        bail!("the ceiling experiment has no noise level; its camera noise is fixed (σ = {})", cfg.camera.sigma);
+    }
+    if let Some(start) = args.start {
+        cfg.run.start = start;
+    }
+    if args.quick {
+        cfg.run.steps = 120;
+        cfg.run.odometry_jump = Some((60, [3.0, 1.0, 60f64.to_radians()]));
+        cfg.route.waypoints = 6;
+    }
+    Ok(cfg)
 }

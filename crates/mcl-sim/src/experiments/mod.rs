@@ -4,11 +4,11 @@
 //! `NAME.png` and `NAME.svg`, `summary.md` (our numbers beside the article's), `manifest.json` (revision,
 //! configuration, seeds, machine) and `runs/` (the journal an interrupted run resumes from).
 
-pub mod ceiling;
 pub mod common;
 pub mod grid_vs_mcl;
+pub mod harness;
 pub mod kidnap;
-pub mod map_kidnap;
+pub mod labels;
 pub mod noise_sweep;
 pub mod real_data;
 pub mod real_global;
@@ -74,17 +74,17 @@ impl ExperimentName {
 /// Runs one experiment (or all of them).
 pub fn run(name: ExperimentName, args: &ExperimentArgs) -> Result<()> {
     match name {
-        ExperimentName::NoiseSweep => noise_sweep::run(args),
-        ExperimentName::Kidnap => kidnap::run(args),
-        ExperimentName::SampleSize => sample_size::run(args),
-        ExperimentName::LaserKidnap => map_kidnap::run(args, mcl_scenarios::range::RangeSensor::Laser),
-        ExperimentName::SonarKidnap => map_kidnap::run(args, mcl_scenarios::range::RangeSensor::Sonar),
-        ExperimentName::Ceiling => ceiling::run(args),
-        ExperimentName::GridVsMcl => grid_vs_mcl::run(args),
-        ExperimentName::Timing => timing::run(args),
-        ExperimentName::RealTracking => real_tracking::run(args),
-        ExperimentName::RealGlobal => real_global::run(args),
-        ExperimentName::RealKidnap => real_kidnap::run(args),
+        ExperimentName::NoiseSweep => harness::run::<noise_sweep::NoiseSweep>(args),
+        ExperimentName::Kidnap => harness::run::<kidnap::KidnapExperiment<kidnap::Landmark>>(args),
+        ExperimentName::SampleSize => harness::run::<sample_size::SampleSize>(args),
+        ExperimentName::LaserKidnap => harness::run::<kidnap::KidnapExperiment<kidnap::Laser>>(args),
+        ExperimentName::SonarKidnap => harness::run::<kidnap::KidnapExperiment<kidnap::Sonar>>(args),
+        ExperimentName::Ceiling => harness::run::<kidnap::KidnapExperiment<kidnap::Ceiling>>(args),
+        ExperimentName::GridVsMcl => harness::run::<grid_vs_mcl::GridVsMcl>(args),
+        ExperimentName::Timing => harness::run::<timing::Timing>(args),
+        ExperimentName::RealTracking => harness::run::<real_tracking::RealTracking>(args),
+        ExperimentName::RealGlobal => harness::run::<real_global::RealGlobal>(args),
+        ExperimentName::RealKidnap => harness::run::<real_kidnap::RealKidnap>(args),
         ExperimentName::All => {
             if args.out.is_some() {
                 bail!(

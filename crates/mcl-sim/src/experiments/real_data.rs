@@ -1,18 +1,23 @@
 //! What the `real-*` experiments share: a dataset made ready for runs (log read, map loaded or built, reference
-//! mapped into the map's frame), the experiments' parameter set, the cached learned dual sampler, and the metrics of
-//! one run.
+//! mapped into the map's frame), the datasets and cached learned dual samplers of an experiment ([`RealData`]), the
+//! experiments' parameter set, and the metrics of one run.
 
-use crate::datasets::{Dataset, MapSource};
-use anyhow::{Context, Result, anyhow};
+use super::common::ExperimentArgs;
+use crate::datasets::{Dataset, MapSource, data_dir, dataset};
+use crate::runner::Point;
+use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::Algorithm;
 use mcl_geometry::{OccupancyGrid, Pose2};
 use mcl_localizer::dual::{DualTraining, RealDual, TrainingReport};
 use mcl_localizer::inputs::{first_pose, read_log, read_map, read_reference};
 use mcl_localizer::laser::final_fit;
 use mcl_localizer::localize::RunOutput;
+use mcl_localizer::localize::{Localizer, RunOptions};
 use mcl_localizer::mapping::{MappingConfig, MappingReport, build_map};
 use mcl_localizer::params::LocalizationParams;
 use mcl_logs::{Log, Relation, Trajectory, read_relations_file};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::path::Path;
 
 /// A dataset ready for replays.
@@ -99,6 +104,156 @@ impl Prepared {
     }
 }
 
+/// The datasets of a real-data experiment, loaded, with a learned dual sampler per dataset when an algorithm needs
+/// one.
+pub struct RealData {
+    /// The datasets by name, in name order.
+    pub prepared: BTreeMap<String, Prepared>,
+    /// The learned dual samplers by dataset name.
+    pub duals: BTreeMap<String, RealDual>,
+    /// What training made, one markdown line per dataset.
+    pub training_notes: String,
+}
+
+/// The flags the real-data experiments refuse: they have no noise level and run nav2_amcl's defaults.
+pub fn refuse_simulation_flags(name: &str, args: &ExperimentArgs) -> Result<()> {
+    if args.noise.is_some() {
+        bail!("{name} has no noise levels (real data)");
+    }
+    if !args.filter_overrides.is_empty() {
+        bail!(
+            "{name} runs nav2_amcl's default parameters; --filter is not supported here (run `mcl localize --params` \
+             for other parameters)"
+        );
+    }
+    Ok(())
+}
+
+impl RealData {
+    /// Loads the datasets `names` for experiment `experiment` (full data or the quick versions); built maps go to
+    /// `out/maps/`, samplers (trained on `training_scans` synthetic scans) are cached in `out/../cache/` (the
+    /// harness's cache folder).
+    pub fn load(
+        experiment: &str,
+        names: &[&str],
+        args: &ExperimentArgs,
+        algorithms: &[Algorithm],
+        training_scans: usize,
+    ) -> Result<Self> {
+        let data = data_dir(None);
+        let out = args.out_dir(experiment);
+        let mut prepared = BTreeMap::new();
+        for &name in names {
+            let ds = dataset(name, &data, args.quick)?;
+            prepared.insert(name.to_string(), Prepared::load(&ds, &out.join("maps"))?);
+        }
+        let mut duals = BTreeMap::new();
+        let mut training_notes = String::new();
+        let needs_dual =
+            algorithms.iter().any(|a| a.default_dual_approach().is_some() || *a == Algorithm::SensorResetting);
+        if needs_dual {
+            let cache = args.cache_dir(experiment);
+            let params = experiment_params(Algorithm::Mixture, 1000, training_scans);
+            for (name, p) in &prepared {
+                eprintln!(
+                    "{experiment}: learned dual sampler for {name} ({training_scans} synthetic scans, cached in {})",
+                    cache.display()
+                );
+                let (dual, training, report) = p.dual(&params, &cache)?;
+                let origin = if report.from_cache {
+                    "read from the cache".to_string()
+                } else {
+                    format!("simulated in {:.0} s, built in {:.0} s", report.simulate_s, report.build_s)
+                };
+                let _ = writeln!(
+                    training_notes,
+                    "- `{name}`: {:?} sampler, {:?} features on {} beams, {} synthetic scans ({origin}), {:.1} MB",
+                    training.sampler,
+                    training.features,
+                    training.beams,
+                    training.scans,
+                    report.memory_bytes as f64 / 1e6
+                );
+                duals.insert(name.clone(), dual);
+            }
+        }
+        Ok(Self { prepared, duals, training_notes })
+    }
+
+    /// A dataset by name.
+    pub fn get(&self, name: &str) -> Result<&Prepared> {
+        self.prepared.get(name).ok_or_else(|| anyhow!("dataset `{name}` is not loaded"))
+    }
+
+    /// One replay of dataset `name` with parameters `params` and `options`.
+    pub fn replay(&self, name: &str, params: &LocalizationParams, options: &RunOptions) -> Result<RunOutput> {
+        let p = self.get(name)?;
+        let localizer = Localizer::new(params, &p.map, p.max_range).map_err(|e| anyhow!("{e}"))?;
+        Ok(localizer.run(&p.log, self.duals.get(name), options, &mut ())?)
+    }
+
+    /// The notes on the maps built from corrected logs, as markdown paragraphs.
+    pub fn mapping_notes(&self) -> String {
+        let mut s = String::new();
+        for (name, p) in &self.prepared {
+            if let Some(m) = &p.mapping {
+                let _ = writeln!(
+                    s,
+                    "Map of `{name}` built from the corrected log: {} × {} cells at 0.05 m, {} occupied, {} free; \
+                     {:.1}% of the corrected scans' end points on or next to an occupied cell (written to \
+                     `maps/{name}-built.yaml`).\n",
+                    m.width,
+                    m.height,
+                    m.occupied,
+                    m.free,
+                    100.0 * m.endpoint_hit_fraction
+                );
+            }
+        }
+        s
+    }
+}
+
+/// One point of a real-data experiment: a dataset, an algorithm and a particle count.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RealPoint {
+    /// The dataset's name.
+    pub dataset: String,
+    /// The algorithm.
+    pub algorithm: Algorithm,
+    /// m.
+    pub particles: usize,
+}
+
+impl Point for RealPoint {
+    fn key(&self) -> String {
+        format!("{}/{}/{}", self.dataset, self.algorithm.name(), self.particles)
+    }
+}
+
+/// Every combination of datasets, algorithms and particle counts, in dataset, algorithm-name and particle order.
+pub fn real_points(datasets: &[&str], algorithms: &[Algorithm], particles: &[usize]) -> Vec<RealPoint> {
+    let mut points: Vec<RealPoint> = datasets
+        .iter()
+        .flat_map(|d| {
+            algorithms.iter().flat_map(move |&a| {
+                particles.iter().map(move |&m| RealPoint { dataset: d.to_string(), algorithm: a, particles: m })
+            })
+        })
+        .collect();
+    points.sort_by(|a, b| {
+        (&a.dataset, a.algorithm.name(), a.particles).cmp(&(&b.dataset, b.algorithm.name(), b.particles))
+    });
+    points.dedup();
+    points
+}
+
+/// The filter's seed of run `r` of a point.
+pub fn run_seed(seed: u64, point: &RealPoint, r: u64) -> u64 {
+    use rand::Rng as _;
+    mcl_filter::seeded_for(seed, crate::runner::point_hash(&point.key()), r).next_u64()
+}
+
 /// The parameters of the real-data experiments: nav2_amcl's defaults (the likelihood field with z_hit = z_rand =
 /// 0.5, σ_hit = 0.2 m, 60 beams, alpha1…4 = 0.2, updates after 0.25 m or 0.2 rad), the algorithm and particle count
 /// of the point, Mixture-MCL's φ = 0.1 (the article's), MCL with random samples at 5% (the article's §6.2), and the
@@ -133,17 +288,6 @@ pub fn errors_against(out: &RunOutput, reference: &Trajectory, tolerance: f64) -
     }
     v.sort_by(|a, b| a.0.total_cmp(&b.0));
     v
-}
-
-/// A non-negative measurement for the run journal, which stores JSON numbers: a missing value (NaN) is written as
-/// −1. Read it back with [`journal_get`].
-pub fn journal_put(v: f64) -> f64 {
-    if v.is_finite() { v } else { -1.0 }
-}
-
-/// A value written by [`journal_put`]: negative means missing (NaN).
-pub fn journal_get(v: f64) -> f64 {
-    if v < 0.0 { f64::NAN } else { v }
 }
 
 /// The time of the last filter correction larger than `threshold` metres: at each scan the pose odometry predicts
@@ -185,29 +329,16 @@ pub fn settles_at(values: &[(f64, f64)], threshold: f64) -> Option<f64> {
     values.get(first).map(|v| v.0)
 }
 
-/// The median of the finite values, NaN if there are none.
-pub fn median(values: &[f64]) -> f64 {
-    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn settling_and_medians() {
+    fn settling() {
         let v = [(0.0, 3.0), (1.0, 0.4), (2.0, 0.7), (3.0, 0.2), (4.0, 0.1)];
         assert_eq!(settles_at(&v, 0.5), Some(3.0));
         assert_eq!(settles_at(&v, 5.0), Some(0.0));
         assert_eq!(settles_at(&[(0.0, 1.0)], 0.5), None);
-        assert_eq!(median(&[3.0, f64::NAN, 1.0, 2.0]), 2.0);
-        assert!(median(&[f64::NAN]).is_nan());
     }
 
     #[test]
@@ -231,8 +362,6 @@ mod tests {
         assert_eq!(last_jump(&traj, &log, 0.5), Some(2.0));
         let smooth = Trajectory::from_poses((0..5).map(|i| (i as f64, Pose2::new(0.1 * i as f64, 0.0, 0.0))));
         assert_eq!(last_jump(&smooth, &log, 0.5), Some(0.0));
-        assert!(journal_get(journal_put(f64::NAN)).is_nan());
-        assert_eq!(journal_get(journal_put(2.5)), 2.5);
     }
 
     #[test]

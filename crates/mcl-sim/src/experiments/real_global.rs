@@ -1,4 +1,4 @@
-//! `real-global`: global localisation on real logs, from particles uniform over the map's free space (SPEC §6).
+//! `real-global`: global localisation on real logs, from particles uniform over the map's free space.
 //!
 //! - **CSAIL**: the raw log from the time of the first reference pose; a run succeeds when the estimate comes within
 //!   0.5 m of the reference and stays there until the end; its time to converge is when that began.
@@ -8,30 +8,25 @@
 //!   beyond what odometry explains (when the filter committed to the pose it ends at).
 //!
 //! The median time to converge is over the successful runs. Mixture-MCL's learned dual sampler is trained per map
-//! and cached under the output folder. Parameters: nav2_amcl's defaults (see
-//! [`crate::experiments::real_data::experiment_params`]).
+//! and cached. Parameters: nav2_amcl's defaults (see [`super::real_data::experiment_params`]).
 
-use super::common::{
-    Check, Csv, ExperimentArgs, checks_markdown, finish_manifest, fmt, init_threads, prepare_out_dir, print_summary,
+use super::common::ExperimentArgs;
+use super::harness::{Check, Csv, Experiment, Report, fmt};
+use super::labels::algorithm_label;
+use super::real_data::{
+    RealData, RealPoint, errors_against, experiment_params, last_jump, real_points, refuse_simulation_flags, run_seed,
+    settles_at,
 };
-use super::real_tracking::label;
-use crate::datasets::{data_dir, dataset};
-use crate::experiments::real_data::{
-    Prepared, errors_against, experiment_params, journal_get, journal_put, last_jump, median, settles_at,
-};
-use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
-use crate::runner::{self, Stopwatch, point_hash};
-use anyhow::{Context, Result, anyhow, bail};
-use mcl_filter::{Algorithm, seeded_for};
-use mcl_localizer::dual::RealDual;
-use mcl_localizer::localize::{Init, Localizer, RunOptions};
-use rand::Rng as _;
-use serde::Serialize;
+use crate::runner::Results;
+use crate::stats::median;
+use anyhow::Result;
+use mcl_filter::Algorithm;
+use mcl_localizer::localize::{Init, RunOptions};
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-const NAME: &str = "real-global";
 const DATASETS: [&str; 5] = ["csail", "wean1", "wean2", "wean3", "wean4"];
 const QUICK_DATASETS: [&str; 2] = ["csail", "wean1"];
 const DEFAULT_RUNS: usize = 20;
@@ -48,8 +43,9 @@ const FIT_SCANS: usize = 10;
 /// run has converged after its last jump.
 const JUMP_THRESHOLD: f64 = 0.5;
 
+/// What the runs depend on.
 #[derive(Clone, Debug, Serialize)]
-struct Config {
+pub struct Config {
     datasets: Vec<String>,
     algorithms: Vec<String>,
     particles: Vec<usize>,
@@ -63,117 +59,158 @@ struct Config {
     seed: u64,
 }
 
-/// Runs the real-global experiment.
-pub fn run(args: &ExperimentArgs) -> Result<()> {
-    args.validate()?;
-    init_threads(args.threads);
-    let clock = Stopwatch::start();
-    let runs = args.runs.unwrap_or(if args.quick { QUICK_RUNS } else { DEFAULT_RUNS });
-    let particles = args.particles.clone().unwrap_or_else(|| vec![1000]);
-    let algorithms = args
-        .algorithms
-        .clone()
-        .unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::McLRandom, Algorithm::Augmented, Algorithm::Mixture]);
-    if args.noise.is_some() {
-        bail!("{NAME} has no noise levels (real data)");
-    }
-    if !args.filter_overrides.is_empty() {
-        bail!(
-            "{NAME} runs nav2_amcl's default parameters; --filter is not supported here (run `mcl localize --params` \
-             for other parameters)"
-        );
-    }
-    let names: Vec<&str> = if args.quick { QUICK_DATASETS.to_vec() } else { DATASETS.to_vec() };
-    let training_scans = if args.quick { QUICK_TRAINING_SCANS } else { TRAINING_SCANS };
-    let data = data_dir(None);
-    let dir = args.out_dir(NAME);
-    let config = Config {
-        datasets: names.iter().map(|s| s.to_string()).collect(),
-        algorithms: algorithms.iter().map(|a| a.name().to_string()).collect(),
-        particles: particles.clone(),
-        training_scans,
-        params: experiment_params(Algorithm::Mcl, particles[0], training_scans),
-        success_radius_m: SUCCESS_RADIUS,
-        fit_success: FIT_SUCCESS,
-        fit_tolerance_m: FIT_TOLERANCE,
-        data: data.display().to_string(),
-        quick: args.quick,
-        seed: args.seed,
-    };
-    prepare_out_dir(&dir, &config, args.fresh)?;
-    let mut prepared: BTreeMap<&str, Prepared> = BTreeMap::new();
-    for &name in &names {
-        prepared.insert(name, Prepared::load(&dataset(name, &data, args.quick)?, &dir.join("maps"))?);
-    }
-    // One sampler per map: the four Wean logs share theirs when their lasers agree (the cache key includes the
-    // laser's mounting).
-    let mut duals: BTreeMap<&str, RealDual> = BTreeMap::new();
-    if algorithms.iter().any(|a| a.default_dual_approach().is_some() || *a == Algorithm::SensorResetting) {
-        for (name, p) in &prepared {
-            let params = experiment_params(Algorithm::Mixture, particles[0], training_scans);
-            eprintln!("{NAME}: learned dual sampler for {name} (cached in {}/cache)", dir.display());
-            let cache = dir.join("cache");
-            let (dual, _, _) = p.dual(&params, &cache)?;
-            duals.insert(name, dual);
-        }
+/// One global localisation run.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct Record {
+    /// Whether the run met its dataset's criterion.
+    pub success: bool,
+    /// Seconds from the start to convergence, for successful runs.
+    pub converge_s: Option<f64>,
+    /// Error against the reference at the end, metres (datasets with a reference).
+    pub final_error_m: Option<f64>,
+    /// Mean scan fit of the last scans at the estimate.
+    pub final_fit: Option<f64>,
+    /// Filter updates.
+    pub updates: usize,
+    /// Milliseconds per filter update.
+    pub update_ms: f64,
+}
+
+/// The global localisation experiment.
+pub struct RealGlobal {
+    config: Config,
+    data: RealData,
+    runs: usize,
+    points: Vec<RealPoint>,
+}
+
+impl Experiment for RealGlobal {
+    const NAME: &'static str = "real-global";
+    type Config = Config;
+    type Point = RealPoint;
+    type Record = Record;
+
+    fn plan(args: &ExperimentArgs) -> Result<Self> {
+        refuse_simulation_flags(Self::NAME, args)?;
+        let runs = args.runs.unwrap_or(if args.quick { QUICK_RUNS } else { DEFAULT_RUNS });
+        let particles = args.particles.clone().unwrap_or_else(|| vec![1000]);
+        let algorithms = args
+            .algorithms
+            .clone()
+            .unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::McLRandom, Algorithm::Augmented, Algorithm::Mixture]);
+        let names: Vec<&str> = if args.quick { QUICK_DATASETS.to_vec() } else { DATASETS.to_vec() };
+        let training_scans = if args.quick { QUICK_TRAINING_SCANS } else { TRAINING_SCANS };
+        let config = Config {
+            datasets: names.iter().map(|s| s.to_string()).collect(),
+            algorithms: algorithms.iter().map(|a| a.name().to_string()).collect(),
+            particles: particles.clone(),
+            training_scans,
+            params: experiment_params(Algorithm::Mcl, particles[0], training_scans),
+            success_radius_m: SUCCESS_RADIUS,
+            fit_success: FIT_SUCCESS,
+            fit_tolerance_m: FIT_TOLERANCE,
+            data: crate::datasets::data_dir(None).display().to_string(),
+            quick: args.quick,
+            seed: args.seed,
+        };
+        // One sampler per map: the four Wean logs share theirs when their lasers agree (the cache key includes the
+        // laser's mounting).
+        let data = RealData::load(Self::NAME, &names, args, &algorithms, training_scans)?;
+        let points = real_points(&names, &algorithms, &particles);
+        Ok(Self { config, data, runs, points })
     }
 
-    let mut points: BTreeMap<String, (&str, Algorithm, usize)> = BTreeMap::new();
-    for &name in &names {
-        for &a in &algorithms {
-            for &m in &particles {
-                points.insert(format!("{name}/{}/{m}", a.name()), (name, a, m));
-            }
-        }
+    fn config(&self) -> &Config {
+        &self.config
     }
-    let keys: Vec<String> = points.keys().cloned().collect();
-    eprintln!("{NAME}: {} points × {runs} runs into {}", keys.len(), dir.display());
-    let seed = args.seed;
-    // Values per run: success (0/1), time to converge (s, NaN when not), final error (m, NaN without reference),
-    // final scan fit, updates, ms per update.
-    let table = runner::execute(&dir, &keys, runs, args.shard, |key, r| {
-        let &(name, alg, m) = points.get(key).ok_or_else(|| anyhow!("unknown point {key}"))?;
-        let p = &prepared[name];
-        let params = experiment_params(alg, m, training_scans);
-        let localizer = Localizer::new(&params, &p.map, p.max_range).map_err(|e| anyhow!("{e}"))?;
+
+    fn points(&self) -> Vec<RealPoint> {
+        self.points.clone()
+    }
+
+    fn runs(&self, _point: &RealPoint) -> usize {
+        self.runs
+    }
+
+    fn run(&self, point: &RealPoint, r: u64) -> Result<Record> {
+        let name = point.dataset.as_str();
+        let p = self.data.get(name)?;
+        let params = experiment_params(point.algorithm, point.particles, self.config.training_scans);
         let start = match p.first_reference() {
             Some((t, _)) => t - 1e-6,
             None => p.log.scan_time_span().map(|s| s.0).unwrap_or(0.0),
         };
         let options = RunOptions {
             init: Init::Uniform,
-            seed: seeded_for(seed, point_hash(key), r).next_u64(),
+            seed: run_seed(self.config.seed, point, r),
             start_time: Some(start),
             odometry_errors: None,
         };
-        let out = localizer.run(&p.log, duals.get(name), &options, &mut ())?;
-        let fit = p.final_fit(&out.trajectory, FIT_SCANS, FIT_TOLERANCE).unwrap_or(f64::NAN);
-        let (success, converge, final_error) = match &p.reference {
+        let out = self.data.replay(name, &params, &options)?;
+        let final_fit = p.final_fit(&out.trajectory, FIT_SCANS, FIT_TOLERANCE);
+        let (success, converge_s, final_error_m) = match &p.reference {
             Some(reference) => {
                 let errors = errors_against(&out, reference, 0.05);
                 let at = settles_at(&errors, SUCCESS_RADIUS);
-                (at.is_some(), at.map_or(f64::NAN, |t| t - start), errors.last().map_or(f64::NAN, |e| e.1))
+                (at.is_some(), at.map(|t| t - start), errors.last().map(|e| e.1))
             }
             None => {
-                let ok = fit >= FIT_SUCCESS;
+                let ok = final_fit.is_some_and(|f| f >= FIT_SUCCESS);
                 let at = last_jump(&out.trajectory, &p.log, JUMP_THRESHOLD);
-                (ok, if ok { at.map_or(f64::NAN, |t| t - start) } else { f64::NAN }, f64::NAN)
+                (ok, if ok { at.map(|t| t - start) } else { None }, None)
             }
         };
-        Ok(vec![
-            f64::from(u8::from(success)),
-            journal_put(converge),
-            journal_put(final_error),
-            journal_put(fit),
-            out.n_updates as f64,
-            1e3 * out.filter_seconds / out.n_updates.max(1) as f64,
-        ])
-    })?;
-    if args.shard.is_some() {
-        eprintln!("{NAME}: shard done; run again without --shard once every shard has run to write the results");
-        return Ok(());
+        let update_ms = 1e3 * out.filter_seconds / out.n_updates.max(1) as f64;
+        Ok(Record { success, converge_s, final_error_m, final_fit, updates: out.n_updates, update_ms })
     }
 
+    fn report(&self, results: &Results<RealPoint, Record>, out: &mut Report) -> Result<()> {
+        let rows: Vec<Row> = results.iter().map(|(p, runs)| Row::of(p, runs)).collect();
+        out.csv(None, &csv(&rows))?;
+        for wean in [false, true] {
+            if let Some(chart) = convergence_chart(results, wean) {
+                out.figure(wean.then_some("wean"), &chart, (900, 600))?;
+            }
+        }
+        out.summary(&self.markdown(&rows));
+        out.checks("Acceptance targets", &self.checks(&rows));
+        Ok(())
+    }
+}
+
+/// The summary of one point over its runs.
+struct Row {
+    point: RealPoint,
+    runs: usize,
+    successes: usize,
+    median_converge_s: f64,
+    mean_fit: f64,
+    mean_error: f64,
+    update_ms: f64,
+}
+
+/// The mean of the values that are there, NaN if none is.
+fn mean_of(values: impl Iterator<Item = Option<f64>>) -> f64 {
+    let v: Vec<f64> = values.flatten().filter(|x| x.is_finite()).collect();
+    if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+}
+
+impl Row {
+    fn of(point: &RealPoint, runs: &[Record]) -> Self {
+        let times: Vec<f64> = runs.iter().filter(|r| r.success).map(|r| r.converge_s.unwrap_or(f64::NAN)).collect();
+        Row {
+            point: point.clone(),
+            runs: runs.len(),
+            successes: runs.iter().filter(|r| r.success).count(),
+            median_converge_s: median(&times),
+            mean_fit: mean_of(runs.iter().map(|r| r.final_fit)),
+            mean_error: mean_of(runs.iter().map(|r| r.final_error_m)),
+            update_ms: mean_of(runs.iter().map(|r| Some(r.update_ms))),
+        }
+    }
+}
+
+fn csv(rows: &[Row]) -> Csv {
     let mut csv = Csv::new(&[
         "dataset",
         "algorithm",
@@ -186,138 +223,131 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         "mean_final_error_m",
         "update_ms",
     ]);
-    let mut md = String::new();
-    let _ = writeln!(
-        md,
-        "| dataset | algorithm | particles | successes | median time to converge [s] | mean final scan fit | ms per update |"
-    );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
-    let mut summary: BTreeMap<String, (usize, f64, f64)> = BTreeMap::new();
-    // Convergence times of the successful runs, by figure (CSAIL, or the Wean logs pooled) and series.
-    let mut times_by: BTreeMap<(bool, String), (Vec<f64>, usize, bool)> = BTreeMap::new();
-    // Rows in dataset, algorithm, particle-count order (the keys sort particle counts as text).
-    let mut ordered: Vec<(&String, &(&str, Algorithm, usize))> = points.iter().collect();
-    ordered.sort_by_key(|(_, (name, alg, m))| (*name, alg.name(), *m));
-    for (key, &(name, alg, m)) in ordered {
-        let all = runner::runs_of(&table, key, runs)?;
-        let successes = all.iter().filter(|v| v[0] > 0.5).count();
-        let times: Vec<f64> = all.iter().filter(|v| v[0] > 0.5).map(|v| journal_get(v[1])).collect();
-        let med = median(&times);
-        let mean = |i: usize| {
-            let v: Vec<f64> = all.iter().map(|v| journal_get(v[i])).filter(|x| x.is_finite()).collect();
-            if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
-        };
-        let (fit, err, ms) = (mean(3), mean(2), mean(5));
+    for r in rows {
         csv.row(&[
-            name.to_string(),
-            alg.name().to_string(),
-            m.to_string(),
-            runs.to_string(),
-            successes.to_string(),
-            fmt(med, 2),
-            fmt(successes as f64 / runs as f64, 3),
-            fmt(fit, 3),
-            fmt(err, 3),
-            fmt(ms, 3),
+            r.point.dataset.clone(),
+            r.point.algorithm.name().to_string(),
+            r.point.particles.to_string(),
+            r.runs.to_string(),
+            r.successes.to_string(),
+            fmt(r.median_converge_s, 2),
+            fmt(r.successes as f64 / r.runs as f64, 3),
+            fmt(r.mean_fit, 3),
+            fmt(r.mean_error, 3),
+            fmt(r.update_ms, 3),
         ]);
-        let _ = writeln!(
-            md,
-            "| {name} | {} | {m} | {successes} of {runs} | {} | {:.3} | {ms:.2} |",
-            alg.name(),
-            fmt(med, 1),
-            fit
-        );
-        summary.insert(key.clone(), (successes, med, fit));
-        let entry = times_by.entry((name.starts_with("wean"), format!("{}, m = {m}", label(alg)))).or_insert((
-            Vec::new(),
-            0,
-            alg == Algorithm::Mixture,
-        ));
-        entry.0.extend(times.iter().copied().filter(|t| t.is_finite()));
-        entry.1 += runs;
     }
-    csv.write(&dir.join(format!("{NAME}.csv")))?;
-    // Figures: the share of runs converged by each time (a step curve), CSAIL in NAME.png, the Wean logs pooled in
-    // NAME-wean.png.
-    for wean in [false, true] {
-        let series: Vec<Series> = times_by
-            .iter()
-            .filter(|((w, _), _)| *w == wean)
-            .map(|((_, name), (times, total, thick))| {
-                let mut sorted = times.clone();
-                sorted.sort_by(f64::total_cmp);
-                let mut pts = vec![(0.0, 0.0, 0.0)];
-                for (i, t) in sorted.iter().enumerate() {
-                    pts.push((*t, 100.0 * i as f64 / *total as f64, 0.0));
-                    pts.push((*t, 100.0 * (i + 1) as f64 / *total as f64, 0.0));
-                }
-                Series { name: name.clone(), points: pts, thick: *thick, dashed: false }
-            })
-            .collect();
-        if series.is_empty() {
-            continue;
+    csv
+}
+
+/// The share of runs converged (and successful) by each time, as a step curve per algorithm: CSAIL alone, or the
+/// Wean logs pooled.
+fn convergence_chart(results: &Results<RealPoint, Record>, wean: bool) -> Option<LineChart> {
+    let mut by_series: BTreeMap<String, (Vec<f64>, usize, bool)> = BTreeMap::new();
+    for (p, runs) in results.iter().filter(|(p, _)| p.dataset.starts_with("wean") == wean) {
+        let name = format!("{}, m = {}", algorithm_label(p.algorithm), p.particles);
+        let entry = by_series.entry(name).or_insert((Vec::new(), 0, p.algorithm == Algorithm::Mixture));
+        entry.0.extend(runs.iter().filter(|r| r.success).filter_map(|r| r.converge_s).filter(|t| t.is_finite()));
+        entry.1 += runs.len();
+    }
+    let series: Vec<Series> = by_series
+        .into_iter()
+        .map(|(name, (mut times, total, thick))| {
+            times.sort_by(f64::total_cmp);
+            let mut pts = vec![(0.0, 0.0, 0.0)];
+            for (i, t) in times.iter().enumerate() {
+                pts.push((*t, 100.0 * i as f64 / total as f64, 0.0));
+                pts.push((*t, 100.0 * (i + 1) as f64 / total as f64, 0.0));
+            }
+            Series { name, points: pts, thick, dashed: false }
+        })
+        .collect();
+    let title = if wean {
+        "Global localisation, Wean Hall logs 1–4 pooled: runs converged against time"
+    } else {
+        "Global localisation on CSAIL: runs converged against time"
+    };
+    (!series.is_empty()).then(|| LineChart {
+        title: title.into(),
+        x_label: "time since the start [s]".into(),
+        y_label: "runs converged (and successful) [%]".into(),
+        series,
+        log_x: false,
+        log_y: false,
+        marker_x: None,
+    })
+}
+
+impl RealGlobal {
+    fn checks(&self, rows: &[Row]) -> Vec<Check> {
+        let runs = self.runs;
+        let mut checks = Vec::new();
+        let find = |d: &str, a: Algorithm, m: usize| {
+            rows.iter().find(|r| r.point.dataset == d && r.point.algorithm == a && r.point.particles == m)
+        };
+        if let Some(r) = find("csail", Algorithm::Mixture, 1000) {
+            let need = (runs * 18).div_ceil(20);
+            checks.push(Check {
+                what: format!("csail: Mixture-MCL localised in ≥ {need} of {runs} seeds (18 of 20)"),
+                holds: r.successes >= need,
+                detail: format!("{} of {runs}", r.successes),
+            });
         }
-        let (title, stem) = if wean {
-            ("Global localisation, Wean Hall logs 1–4 pooled: runs converged against time", format!("{NAME}-wean"))
-        } else {
-            ("Global localisation on CSAIL: runs converged against time", NAME.to_string())
-        };
-        let chart = LineChart {
-            title: title.into(),
-            x_label: "time since the start [s]".into(),
-            y_label: "runs converged (and successful) [%]".into(),
-            series,
-            log_x: false,
-            log_y: false,
-            marker_x: None,
-        };
-        chart.save_png(&dir.join(format!("{stem}.png")), 900, 600)?;
-        chart.save_svg(&dir.join(format!("{stem}.svg")), 900, 600)?;
+        let m = self.config.particles[0];
+        for r in rows.iter().filter(|r| r.point.dataset.starts_with("wean") && r.point.particles == m) {
+            checks.push(Check {
+                what: format!(
+                    "{}, {}: in most runs converges to a pose where ≥ 80% of beams end within 20 cm of an obstacle",
+                    r.point.dataset,
+                    r.point.algorithm.name()
+                ),
+                holds: 2 * r.successes > runs,
+                detail: format!("{} of {runs} runs; mean final fit {:.1}%", r.successes, 100.0 * r.mean_fit),
+            });
+        }
+        checks
     }
 
-    let mut checks = Vec::new();
-    if let Some(&(n, _, _)) = summary.get("csail/mixture/1000") {
-        let need = (runs * 18).div_ceil(20);
-        checks.push(Check {
-            what: format!("csail: Mixture-MCL localised in ≥ {need} of {runs} seeds (18 of 20)"),
-            holds: n >= need,
-            detail: format!("{n} of {runs}"),
-        });
-    }
-    for w in names.iter().filter(|n| n.starts_with("wean")) {
-        for alg in &algorithms {
-            if let Some(&(n, _, fit)) = summary.get(&format!("{w}/{}/{}", alg.name(), particles[0])) {
-                checks.push(Check {
-                    what: format!(
-                        "{w}, {}: in most runs converges to a pose where ≥ 80% of beams end within 20 cm of an obstacle",
-                        alg.name()
-                    ),
-                    holds: 2 * n > runs,
-                    detail: format!("{n} of {runs} runs; mean final fit {:.1}%", 100.0 * fit),
-                });
-            }
-        }
-    }
-    let mut s = String::new();
-    let _ = writeln!(s, "# real-global: global localisation on real logs\n");
-    let _ = writeln!(
-        s,
-        "{}Particles start uniform over the map's free space × headings. CSAIL: success = within {SUCCESS_RADIUS} m \
-         of the reference from some time to the end (the replay starts at the first reference pose's time). Wean: \
-         success = at least {:.0}% of the returns of the last {FIT_SCANS} scans end within {:.0} cm of an occupied \
-         cell at the estimate; time to converge = the time of the last correction of the estimate by more than \
-         {JUMP_THRESHOLD} m beyond what odometry explains (when the filter committed to the pose it ends at). Medians are over the successful runs. {runs} runs per point (seeds).\n",
-        if args.quick {
-            "**Quick mode** (fixtures: 200 CSAIL scans, 96 Wean scans): not the experiment's figures. "
+    fn markdown(&self, rows: &[Row]) -> String {
+        let runs = self.runs;
+        let mut s = String::new();
+        let _ = writeln!(s, "# real-global: global localisation on real logs\n");
+        let quick = if self.config.quick {
+            "**Quick mode** (200 CSAIL scans, 96 Wean scans): not the experiment's figures. "
         } else {
             ""
-        },
-        100.0 * FIT_SUCCESS,
-        100.0 * FIT_TOLERANCE
-    );
-    s.push_str(&md);
-    let _ = writeln!(s, "\n## Acceptance targets\n\n{}", checks_markdown(&checks));
-    atomic_write(&dir.join("summary.md"), s.as_bytes()).context("writing summary.md")?;
-    finish_manifest(&dir, NAME, config, args.seed, runs, keys, &clock)?;
-    print_summary(&dir, NAME, &clock)
+        };
+        let _ = writeln!(
+            s,
+            "{quick}Particles start uniform over the map's free space × headings. CSAIL: success = within \
+             {SUCCESS_RADIUS} m of the reference from some time to the end (the replay starts at the first \
+             reference pose's time). Wean: success = at least {:.0}% of the returns of the last {FIT_SCANS} scans \
+             end within {:.0} cm of an occupied cell at the estimate; time to converge = the time of the last \
+             correction of the estimate by more than {JUMP_THRESHOLD} m beyond what odometry explains (when the \
+             filter committed to the pose it ends at). Medians are over the successful runs. {runs} runs per point \
+             (seeds).\n",
+            100.0 * FIT_SUCCESS,
+            100.0 * FIT_TOLERANCE
+        );
+        let _ = writeln!(
+            s,
+            "| dataset | algorithm | particles | successes | median time to converge [s] | mean final scan fit | ms \
+             per update |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+        for r in rows {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} of {runs} | {} | {:.3} | {:.2} |",
+                r.point.dataset,
+                r.point.algorithm.name(),
+                r.point.particles,
+                r.successes,
+                fmt(r.median_converge_s, 1),
+                r.mean_fit,
+                r.update_ms
+            );
+        }
+        s
+    }
 }

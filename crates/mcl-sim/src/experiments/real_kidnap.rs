@@ -7,27 +7,24 @@
 //! Every algorithm sees the same injected errors in run r (their stream is seeded by the dataset and the run, not
 //! the algorithm). Runs start at the first reference pose, as in `real-tracking`.
 
-use super::common::{
-    Check, Csv, ExperimentArgs, checks_markdown, finish_manifest, fmt, init_threads, prepare_out_dir, print_summary,
+use super::common::ExperimentArgs;
+use super::harness::{Check, Csv, Experiment, Report, fmt};
+use super::labels::algorithm_label;
+use super::real_data::{
+    RealData, RealPoint, errors_against, experiment_params, real_points, refuse_simulation_flags, run_seed,
 };
-use super::real_tracking::label;
-use crate::datasets::{data_dir, dataset};
-use crate::experiments::real_data::{Prepared, errors_against, experiment_params};
-use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
-use crate::runner::{self, Stopwatch, point_hash};
-use crate::stats::summarize;
-use anyhow::{Context, Result, anyhow, bail};
+use crate::runner::{Results, point_hash};
+use crate::stats::{Summary, summarize};
+use anyhow::{Result, anyhow};
 use mcl_filter::{Algorithm, seeded_for};
-use mcl_localizer::dual::RealDual;
-use mcl_localizer::localize::{Init, Localizer, OdometryErrors, RunOptions};
+use mcl_localizer::localize::{Init, OdometryErrors, RunOptions};
 use mcl_logs::fraction_of_time_within;
 use rand::Rng as _;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-const NAME: &str = "real-kidnap";
 const DATASETS: [&str; 2] = ["csail", "intel"];
 const DEFAULT_RUNS: usize = 20;
 const QUICK_RUNS: usize = 2;
@@ -38,8 +35,9 @@ const QUICK_TRAINING_SCANS: usize = 20_000;
 const ARTICLE_REDUCTION_VS_MCL: f64 = 0.70;
 const ARTICLE_REDUCTION_VS_RANDOM: f64 = 0.32;
 
+/// What the runs depend on.
 #[derive(Clone, Debug, Serialize)]
-struct Config {
+pub struct Config {
     datasets: Vec<String>,
     algorithms: Vec<String>,
     particles: Vec<usize>,
@@ -51,93 +49,119 @@ struct Config {
     seed: u64,
 }
 
-/// Runs the real-kidnap experiment.
-pub fn run(args: &ExperimentArgs) -> Result<()> {
-    args.validate()?;
-    init_threads(args.threads);
-    let clock = Stopwatch::start();
-    let runs = args.runs.unwrap_or(if args.quick { QUICK_RUNS } else { DEFAULT_RUNS });
-    let particles = args.particles.clone().unwrap_or_else(|| vec![1000]);
-    let algorithms =
-        args.algorithms.clone().unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::McLRandom, Algorithm::Mixture]);
-    if args.noise.is_some() {
-        bail!("{NAME} has no noise levels (real data)");
-    }
-    if !args.filter_overrides.is_empty() {
-        bail!(
-            "{NAME} runs nav2_amcl's default parameters; --filter is not supported here (run `mcl localize --params` \
-             for other parameters)"
-        );
-    }
-    let training_scans = if args.quick { QUICK_TRAINING_SCANS } else { TRAINING_SCANS };
-    let errors = OdometryErrors::default();
-    let data = data_dir(None);
-    let dir = args.out_dir(NAME);
-    let config = Config {
-        datasets: DATASETS.iter().map(|s| s.to_string()).collect(),
-        algorithms: algorithms.iter().map(|a| a.name().to_string()).collect(),
-        particles: particles.clone(),
-        training_scans,
-        params: experiment_params(Algorithm::Mcl, particles[0], training_scans),
-        odometry_errors: errors,
-        data: data.display().to_string(),
-        quick: args.quick,
-        seed: args.seed,
-    };
-    prepare_out_dir(&dir, &config, args.fresh)?;
-    let mut prepared: BTreeMap<&str, Prepared> = BTreeMap::new();
-    for name in DATASETS {
-        prepared.insert(name, Prepared::load(&dataset(name, &data, args.quick)?, &dir.join("maps"))?);
-    }
-    let mut duals: BTreeMap<&str, RealDual> = BTreeMap::new();
-    if algorithms.iter().any(|a| a.default_dual_approach().is_some() || *a == Algorithm::SensorResetting) {
-        for (name, p) in &prepared {
-            let params = experiment_params(Algorithm::Mixture, particles[0], training_scans);
-            eprintln!("{NAME}: learned dual sampler for {name} (cached in {}/cache)", dir.display());
-            let (dual, _, _) = p.dual(&params, &dir.join("cache"))?;
-            duals.insert(name, dual);
-        }
-    }
-    let mut points: BTreeMap<String, (&str, Algorithm, usize)> = BTreeMap::new();
-    for name in DATASETS {
-        for &a in &algorithms {
-            for &m in &particles {
-                points.insert(format!("{name}/{}/{m}", a.name()), (name, a, m));
-            }
-        }
-    }
-    let keys: Vec<String> = points.keys().cloned().collect();
-    eprintln!("{NAME}: {} points × {runs} runs into {}", keys.len(), dir.display());
-    let seed = args.seed;
-    // Values per run: % of time more than 2 m off, injected errors, ATE RMSE.
-    let table = runner::execute(&dir, &keys, runs, args.shard, |key, r| {
-        let &(name, alg, m) = points.get(key).ok_or_else(|| anyhow!("unknown point {key}"))?;
-        let p = &prepared[name];
-        let params = experiment_params(alg, m, training_scans);
-        let localizer = Localizer::new(&params, &p.map, p.max_range).map_err(|e| anyhow!("{e}"))?;
-        let (t0, start) = p.first_reference().ok_or_else(|| anyhow!("{name}: no reference pose within the log"))?;
-        let options = RunOptions {
-            init: Init::Known(start),
-            seed: seeded_for(seed, point_hash(key), r).next_u64(),
-            start_time: Some(t0 - 1e-6),
-            odometry_errors: Some(OdometryErrors {
-                seed: seeded_for(seed, point_hash(&format!("errors/{name}")), r).next_u64(),
-                ..errors
-            }),
+/// One kidnapping run.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct Record {
+    /// Percentage of the reference's time the estimate was more than 2 m off.
+    pub pct_over_2m: f64,
+    /// Odometry errors injected.
+    pub injected: usize,
+    /// RMSE of the position errors, metres.
+    pub rmse_m: f64,
+}
+
+/// The kidnapping experiment on real logs.
+pub struct RealKidnap {
+    config: Config,
+    data: RealData,
+    runs: usize,
+    points: Vec<RealPoint>,
+}
+
+impl Experiment for RealKidnap {
+    const NAME: &'static str = "real-kidnap";
+    type Config = Config;
+    type Point = RealPoint;
+    type Record = Record;
+
+    fn plan(args: &ExperimentArgs) -> Result<Self> {
+        refuse_simulation_flags(Self::NAME, args)?;
+        let runs = args.runs.unwrap_or(if args.quick { QUICK_RUNS } else { DEFAULT_RUNS });
+        let particles = args.particles.clone().unwrap_or_else(|| vec![1000]);
+        let algorithms =
+            args.algorithms.clone().unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::McLRandom, Algorithm::Mixture]);
+        let training_scans = if args.quick { QUICK_TRAINING_SCANS } else { TRAINING_SCANS };
+        let config = Config {
+            datasets: DATASETS.iter().map(|s| s.to_string()).collect(),
+            algorithms: algorithms.iter().map(|a| a.name().to_string()).collect(),
+            particles: particles.clone(),
+            training_scans,
+            params: experiment_params(Algorithm::Mcl, particles[0], training_scans),
+            odometry_errors: OdometryErrors::default(),
+            data: crate::datasets::data_dir(None).display().to_string(),
+            quick: args.quick,
+            seed: args.seed,
         };
-        let out = localizer.run(&p.log, duals.get(name), &options, &mut ())?;
-        let reference = p.reference.as_ref().ok_or_else(|| anyhow!("{name}: no reference"))?;
-        let e = errors_against(&out, reference, 0.05);
-        let (ts, es): (Vec<f64>, Vec<f64>) = e.iter().copied().unzip();
-        let within = fraction_of_time_within(&ts, &es, 2.0).map_err(|e| anyhow!("{name}: {e}"))?;
-        let rmse = (es.iter().map(|x| x * x).sum::<f64>() / es.len().max(1) as f64).sqrt();
-        Ok(vec![100.0 * (1.0 - within), out.injected.len() as f64, rmse])
-    })?;
-    if args.shard.is_some() {
-        eprintln!("{NAME}: shard done; run again without --shard once every shard has run to write the results");
-        return Ok(());
+        let data = RealData::load(Self::NAME, &DATASETS, args, &algorithms, training_scans)?;
+        let points = real_points(&DATASETS, &algorithms, &particles);
+        Ok(Self { config, data, runs, points })
     }
 
+    fn config(&self) -> &Config {
+        &self.config
+    }
+
+    fn points(&self) -> Vec<RealPoint> {
+        self.points.clone()
+    }
+
+    fn runs(&self, _point: &RealPoint) -> usize {
+        self.runs
+    }
+
+    fn run(&self, point: &RealPoint, r: u64) -> Result<Record> {
+        let name = point.dataset.as_str();
+        let p = self.data.get(name)?;
+        let params = experiment_params(point.algorithm, point.particles, self.config.training_scans);
+        let (t0, start) = p.first_reference().ok_or_else(|| anyhow!("{name}: no reference pose within the log"))?;
+        let errors_seed = seeded_for(self.config.seed, point_hash(&format!("errors/{name}")), r).next_u64();
+        let options = RunOptions {
+            init: Init::Known(start),
+            seed: run_seed(self.config.seed, point, r),
+            start_time: Some(t0 - 1e-6),
+            odometry_errors: Some(OdometryErrors { seed: errors_seed, ..self.config.odometry_errors }),
+        };
+        let out = self.data.replay(name, &params, &options)?;
+        let reference = p.reference.as_ref().ok_or_else(|| anyhow!("{name}: no reference"))?;
+        let (ts, es): (Vec<f64>, Vec<f64>) = errors_against(&out, reference, 0.05).into_iter().unzip();
+        let within = fraction_of_time_within(&ts, &es, 2.0).map_err(|e| anyhow!("{name}: {e}"))?;
+        let rmse_m = (es.iter().map(|x| x * x).sum::<f64>() / es.len().max(1) as f64).sqrt();
+        Ok(Record { pct_over_2m: 100.0 * (1.0 - within), injected: out.injected.len(), rmse_m })
+    }
+
+    fn report(&self, results: &Results<RealPoint, Record>, out: &mut Report) -> Result<()> {
+        let rows: Vec<Row> = results.iter().map(|(p, runs)| Row::of(p, runs)).collect();
+        out.csv(None, &csv(&rows))?;
+        out.figure(None, &self.chart(&rows), (900, 600))?;
+        out.summary(&self.markdown(&rows));
+        let (comparison, checks) = self.comparison(&rows);
+        if !comparison.is_empty() {
+            out.summary(&comparison);
+        }
+        out.checks("Checks", &checks);
+        Ok(())
+    }
+}
+
+/// The summary of one point over its runs.
+struct Row {
+    point: RealPoint,
+    runs: usize,
+    over: Summary,
+    injected: f64,
+    ate: f64,
+}
+
+impl Row {
+    fn of(point: &RealPoint, runs: &[Record]) -> Self {
+        let over = summarize(&runs.iter().map(|r| r.pct_over_2m).collect::<Vec<_>>());
+        let injected = summarize(&runs.iter().map(|r| r.injected as f64).collect::<Vec<_>>()).mean;
+        let ate = summarize(&runs.iter().map(|r| r.rmse_m).collect::<Vec<_>>()).mean;
+        Row { point: point.clone(), runs: runs.len(), over, injected, ate }
+    }
+}
+
+fn csv(rows: &[Row]) -> Csv {
     let mut csv = Csv::new(&[
         "dataset",
         "algorithm",
@@ -148,70 +172,102 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         "mean_injected_errors",
         "ate_rmse_m",
     ]);
-    let mut md = String::new();
-    let _ = writeln!(
-        md,
-        "| dataset | algorithm | particles | runs | time > 2 m off [%] | injected errors per run | ATE RMSE [m] |"
-    );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
-    let mut pct: BTreeMap<String, f64> = BTreeMap::new();
-    let mut series: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
-    // Rows in dataset, algorithm, particle-count order (the keys sort particle counts as text).
-    let mut ordered: Vec<(&String, &(&str, Algorithm, usize))> = points.iter().collect();
-    ordered.sort_by_key(|(_, (name, alg, m))| (*name, alg.name(), *m));
-    for (key, &(name, alg, m)) in ordered {
-        let all = runner::runs_of(&table, key, runs)?;
-        let over = summarize(&all.iter().map(|v| v[0]).collect::<Vec<_>>());
-        let inj = summarize(&all.iter().map(|v| v[1]).collect::<Vec<_>>()).mean;
-        let ate = summarize(&all.iter().map(|v| v[2]).collect::<Vec<_>>()).mean;
+    for r in rows {
         csv.row(&[
-            name.to_string(),
-            alg.name().to_string(),
-            m.to_string(),
-            runs.to_string(),
-            fmt(over.mean, 2),
-            fmt(over.ci95, 2),
-            fmt(inj, 2),
-            fmt(ate, 3),
+            r.point.dataset.clone(),
+            r.point.algorithm.name().to_string(),
+            r.point.particles.to_string(),
+            r.runs.to_string(),
+            fmt(r.over.mean, 2),
+            fmt(r.over.ci95, 2),
+            fmt(r.injected, 2),
+            fmt(r.ate, 3),
         ]);
-        let _ = writeln!(
-            md,
-            "| {name} | {} | {m} | {runs} | {:.1} ± {:.1} | {inj:.1} | {ate:.2} |",
-            alg.name(),
-            over.mean,
-            over.ci95
-        );
-        pct.insert(key.clone(), over.mean);
-        series.entry(format!("{name}, {}", label(alg))).or_default().push((m as f64, over.mean, over.ci95));
     }
-    csv.write(&dir.join(format!("{NAME}.csv")))?;
-    let chart = LineChart {
-        title: "Kidnapping by odometry errors (0.01 per metre): time the estimate is more than 2 m off".into(),
-        x_label: "number of samples".into(),
-        y_label: "time more than 2 m from the reference [%]".into(),
-        series: series
-            .into_iter()
-            .map(|(name, mut points)| {
-                points.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let thick = name.contains("Mixture");
-                Series { name, points, thick, dashed: false }
-            })
-            .collect(),
-        log_x: particles.len() > 2,
-        log_y: false,
-        marker_x: None,
-    };
-    chart.save_png(&dir.join(format!("{NAME}.png")), 900, 600)?;
-    chart.save_svg(&dir.join(format!("{NAME}.svg")), 900, 600)?;
+    csv
+}
 
-    let mut checks = Vec::new();
-    let mut comparison = String::new();
-    for name in DATASETS {
-        for &m in &particles {
-            let get = |a: Algorithm| pct.get(&format!("{name}/{}/{m}", a.name())).copied();
-            if let (Some(mcl), Some(rnd), Some(mix)) =
-                (get(Algorithm::Mcl), get(Algorithm::McLRandom), get(Algorithm::Mixture))
-            {
+impl RealKidnap {
+    fn chart(&self, rows: &[Row]) -> LineChart {
+        let mut series: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
+        for r in rows {
+            let name = format!("{}, {}", r.point.dataset, algorithm_label(r.point.algorithm));
+            series.entry(name).or_default().push((r.point.particles as f64, r.over.mean, r.over.ci95));
+        }
+        LineChart {
+            title: "Kidnapping by odometry errors (0.01 per metre): time the estimate is more than 2 m off".into(),
+            x_label: "number of samples".into(),
+            y_label: "time more than 2 m from the reference [%]".into(),
+            series: series
+                .into_iter()
+                .map(|(name, mut points)| {
+                    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    let thick = name.contains("Mixture");
+                    Series { name, points, thick, dashed: false }
+                })
+                .collect(),
+            log_x: self.config.particles.len() > 2,
+            log_y: false,
+            marker_x: None,
+        }
+    }
+
+    fn markdown(&self, rows: &[Row]) -> String {
+        let (runs, errors) = (self.runs, &self.config.odometry_errors);
+        let mut s = String::new();
+        let _ = writeln!(s, "# real-kidnap: recovery from injected odometry errors (the analogue of Fig. 18)\n");
+        let quick = if self.config.quick { "**Quick mode**: not the experiment's figures. " } else { "" };
+        let _ = writeln!(
+            s,
+            "{quick}Odometry errors with probability {} per metre travelled, each a jump of {}–{} m and up to \
+             ±{:.0}°; the score is the percentage of the reference's time during which the estimate is more than \
+             2 m from it (mean over {runs} runs ± 95% confidence half-width). The article's Fig. 18 (Minerva in \
+             the Smithsonian): Mixture-MCL reduces the error rate by {:.0}% against MCL and by {:.0}% against MCL \
+             with 5% random samples.\n",
+            errors.rate_per_m,
+            errors.translation_m.0,
+            errors.translation_m.1,
+            errors.max_rotation.to_degrees(),
+            100.0 * ARTICLE_REDUCTION_VS_MCL,
+            100.0 * ARTICLE_REDUCTION_VS_RANDOM
+        );
+        let _ = writeln!(
+            s,
+            "| dataset | algorithm | particles | runs | time > 2 m off [%] | injected errors per run | ATE RMSE [m] |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+        for r in rows {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {runs} | {:.1} ± {:.1} | {:.1} | {:.2} |",
+                r.point.dataset,
+                r.point.algorithm.name(),
+                r.point.particles,
+                r.over.mean,
+                r.over.ci95,
+                r.injected,
+                r.ate
+            );
+        }
+        s
+    }
+
+    /// The reductions beside the article's, and whether Mixture-MCL has the lowest error rate.
+    fn comparison(&self, rows: &[Row]) -> (String, Vec<Check>) {
+        let mut table = String::new();
+        let mut checks = Vec::new();
+        for name in DATASETS {
+            for &m in &self.config.particles {
+                let get = |a: Algorithm| {
+                    rows.iter()
+                        .find(|r| r.point.dataset == name && r.point.algorithm == a && r.point.particles == m)
+                        .map(|r| r.over.mean)
+                };
+                let (Some(mcl), Some(rnd), Some(mix)) =
+                    (get(Algorithm::Mcl), get(Algorithm::McLRandom), get(Algorithm::Mixture))
+                else {
+                    continue;
+                };
                 let red = |base: f64| {
                     if base > 0.0 {
                         format!("{:.0}%", 100.0 * (1.0 - mix / base))
@@ -220,7 +276,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
                     }
                 };
                 let _ = writeln!(
-                    comparison,
+                    table,
                     "| {name} | {m} | {mcl:.1}% | {rnd:.1}% | {mix:.1}% | {} (article 70%) | {} (article 32%) |",
                     red(mcl),
                     red(rnd)
@@ -234,36 +290,11 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
                 });
             }
         }
+        if table.is_empty() {
+            return (table, checks);
+        }
+        let head = "\n## Beside the article's Fig. 18\n\n| dataset | particles | MCL | MCL + random | Mixture-MCL | \
+                    reduction vs MCL | reduction vs MCL + random |\n|---|---|---|---|---|---|---|\n";
+        (format!("{head}{table}"), checks)
     }
-    let mut s = String::new();
-    let _ = writeln!(s, "# real-kidnap: recovery from injected odometry errors (the analogue of Fig. 18)\n");
-    let _ = writeln!(
-        s,
-        "{}Odometry errors with probability {} per metre travelled, each a jump of {}–{} m and up to ±{:.0}°; the \
-         score is the percentage of the reference's time during which the estimate is more than 2 m from it (mean \
-         over {runs} runs ± 95% confidence half-width). The article's Fig. 18 (Minerva in the Smithsonian): \
-         Mixture-MCL reduces the error rate by {:.0}% against MCL and by {:.0}% against MCL with 5% random \
-         samples.\n",
-        if args.quick { "**Quick mode** (fixtures): not the experiment's figures. " } else { "" },
-        errors.rate_per_m,
-        errors.translation_m.0,
-        errors.translation_m.1,
-        errors.max_rotation.to_degrees(),
-        100.0 * ARTICLE_REDUCTION_VS_MCL,
-        100.0 * ARTICLE_REDUCTION_VS_RANDOM
-    );
-    s.push_str(&md);
-    if !comparison.is_empty() {
-        let _ = writeln!(s, "\n## Beside the article's Fig. 18\n");
-        let _ = writeln!(
-            s,
-            "| dataset | particles | MCL | MCL + random | Mixture-MCL | reduction vs MCL | reduction vs MCL + random |"
-        );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|");
-        s.push_str(&comparison);
-    }
-    let _ = writeln!(s, "\n## Checks\n\n{}", checks_markdown(&checks));
-    atomic_write(&dir.join("summary.md"), s.as_bytes()).context("writing summary.md")?;
-    finish_manifest(&dir, NAME, config, args.seed, runs, keys, &clock)?;
-    print_summary(&dir, NAME, &clock)
 }

@@ -1,47 +1,42 @@
-//! `real-tracking`: position tracking on real logs from the first reference pose (SPEC §6), MCL and Mixture-MCL at
-//! 1000 particles, scored by the absolute trajectory error against the SLAM-corrected poses.
+//! `real-tracking`: position tracking on real logs from the first reference pose, MCL and Mixture-MCL at 1000
+//! particles, scored by the absolute trajectory error against the SLAM-corrected poses.
 //!
 //! - **CSAIL**: the complete raw log `mit-csail.clf` (1988 scans, raw wheel odometry) on the CSAIL map; the replay
 //!   starts at the scan of the first of the 406 corrected poses, from that pose; ATE against the 406 corrected
 //!   poses mapped into the map by `ALIGNMENT_derived.txt`.
-//! - **Intel**: the 910 scans with raw odometry on a map built by `mcl map` (occupancy mapping with known poses) from
-//!   the corrected Intel log, whose frame is the reference's; ATE against the 910 corrected poses, and the relations
+//! - **Intel**: the 910 scans with raw odometry on a map built by occupancy mapping with known poses from the
+//!   corrected Intel log, whose frame is the reference's; ATE against the 910 corrected poses, and the relations
 //!   metric of Kümmerle et al. 2009 on the relations whose two scans are both in the log.
 //!
-//! Mixture-MCL's learned dual sampler is trained within the experiment and cached under the output folder
-//! (`cache/`); the built Intel map is written to `maps/`. Parameters: nav2_amcl's defaults (see
-//! [`crate::experiments::real_data::experiment_params`]); each run differs only in the filter's seed.
+//! Mixture-MCL's learned dual sampler is trained within the experiment and cached (`cache/` beside the output
+//! folders); the built Intel map is written to `maps/`. Parameters: nav2_amcl's defaults (see
+//! [`super::real_data::experiment_params`]); each run differs only in the filter's seed.
 
-use super::common::{
-    Check, Csv, ExperimentArgs, checks_markdown, finish_manifest, fmt, init_threads, prepare_out_dir, print_summary,
+use super::common::ExperimentArgs;
+use super::harness::{Check, Csv, Experiment, Report, fmt};
+use super::labels::algorithm_label;
+use super::real_data::{
+    RealData, RealPoint, errors_against, experiment_params, real_points, refuse_simulation_flags, run_seed,
 };
-use crate::datasets::{data_dir, dataset};
-use crate::experiments::real_data::{Prepared, errors_against, experiment_params, journal_get, journal_put};
-use crate::output::atomic_write;
 use crate::plot::{LineChart, Series};
-use crate::runner::{self, Stopwatch, point_hash};
+use crate::runner::Results;
 use crate::stats::summarize;
-use anyhow::{Context, Result, anyhow, bail};
-use mcl_filter::{Algorithm, seeded_for};
-use mcl_localizer::dual::RealDual;
+use anyhow::{Result, anyhow};
+use mcl_filter::Algorithm;
 use mcl_localizer::evaluate::{EvalSettings, evaluate_trajectory};
-use mcl_localizer::localize::{Init, Localizer, RunOptions};
-use rand::Rng as _;
-use serde::Serialize;
-use std::collections::BTreeMap;
+use mcl_localizer::localize::{Init, RunOptions};
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
-const NAME: &str = "real-tracking";
 const DATASETS: [&str; 2] = ["csail", "intel"];
 const DEFAULT_RUNS: usize = 10;
 const QUICK_RUNS: usize = 2;
 const TRAINING_SCANS: usize = 300_000;
 const QUICK_TRAINING_SCANS: usize = 20_000;
-/// Values recorded per run before the per-reference errors.
-const N_METRICS: usize = 9;
 
+/// What the runs depend on.
 #[derive(Clone, Debug, Serialize)]
-struct Config {
+pub struct Config {
     datasets: Vec<String>,
     algorithms: Vec<String>,
     particles: Vec<usize>,
@@ -52,125 +47,174 @@ struct Config {
     seed: u64,
 }
 
-/// Runs the real-tracking experiment.
-pub fn run(args: &ExperimentArgs) -> Result<()> {
-    args.validate()?;
-    init_threads(args.threads);
-    let clock = Stopwatch::start();
-    let runs = args.runs.unwrap_or(if args.quick { QUICK_RUNS } else { DEFAULT_RUNS });
-    let particles = args.particles.clone().unwrap_or_else(|| vec![1000]);
-    let algorithms = args.algorithms.clone().unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::Mixture]);
-    if args.noise.is_some() {
-        bail!("{NAME} has no noise levels (real data)");
-    }
-    if !args.filter_overrides.is_empty() {
-        bail!(
-            "{NAME} runs nav2_amcl's default parameters; --filter is not supported here (run `mcl localize --params` \
-             for other parameters)"
-        );
-    }
-    let training_scans = if args.quick { QUICK_TRAINING_SCANS } else { TRAINING_SCANS };
-    let data = data_dir(None);
-    let dir = args.out_dir(NAME);
-    let config = Config {
-        datasets: DATASETS.iter().map(|s| s.to_string()).collect(),
-        algorithms: algorithms.iter().map(|a| a.name().to_string()).collect(),
-        particles: particles.clone(),
-        training_scans,
-        params: experiment_params(Algorithm::Mcl, particles[0], training_scans),
-        data: data.display().to_string(),
-        quick: args.quick,
-        seed: args.seed,
-    };
-    prepare_out_dir(&dir, &config, args.fresh)?;
+/// The relations metric of one run.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+pub struct RelationsRecord {
+    /// Mean translation error, metres.
+    pub translation_m: f64,
+    /// Mean rotation error, degrees.
+    pub rotation_deg: f64,
+    /// Relations whose two scans are in the log.
+    pub used: usize,
+}
 
-    let mut prepared: BTreeMap<&str, Prepared> = BTreeMap::new();
-    for name in DATASETS {
-        let ds = dataset(name, &data, args.quick)?;
-        prepared.insert(name, Prepared::load(&ds, &dir.join("maps"))?);
-    }
-    // The learned samplers, one per dataset (they depend on the sensor, not on the algorithm or particle count).
-    let mut duals: BTreeMap<&str, RealDual> = BTreeMap::new();
-    let mut training_notes = String::new();
-    if algorithms.iter().any(|a| a.default_dual_approach().is_some() || *a == Algorithm::SensorResetting) {
-        for (name, p) in &prepared {
-            let params = experiment_params(Algorithm::Mixture, particles[0], training_scans);
-            eprintln!(
-                "{NAME}: learned dual sampler for {name} ({training_scans} synthetic scans, cached in {}/cache)",
-                dir.display()
-            );
-            let (dual, training, report) = p.dual(&params, &dir.join("cache"))?;
-            let _ = writeln!(
-                training_notes,
-                "- `{name}`: {:?} sampler, {:?} features on {} beams, {} synthetic scans ({}), {:.1} MB",
-                training.sampler,
-                training.features,
-                training.beams,
-                training.scans,
-                if report.from_cache {
-                    "read from the cache".to_string()
-                } else {
-                    format!("simulated in {:.0} s, built in {:.0} s", report.simulate_s, report.build_s)
-                },
-                report.memory_bytes as f64 / 1e6
-            );
-            duals.insert(name, dual);
-        }
+/// One tracking run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Record {
+    /// ATE RMSE, metres.
+    pub ate_rmse_m: f64,
+    /// Largest position error, metres.
+    pub ate_max_m: f64,
+    /// Heading RMSE, degrees.
+    pub rot_rmse_deg: f64,
+    /// Share of the reference's time within 0.25 m.
+    pub within_025m: Option<f64>,
+    /// Share of the reference's time within 2 m.
+    pub within_2m: Option<f64>,
+    /// The relations metric, where the dataset has relations.
+    pub relations: Option<RelationsRecord>,
+    /// Milliseconds per filter update.
+    pub update_ms: f64,
+    /// `(seconds since the first reference pose, position error in metres)` for each reference pose.
+    pub errors: Vec<(f64, f64)>,
+}
+
+/// The tracking experiment.
+pub struct RealTracking {
+    config: Config,
+    data: RealData,
+    runs: usize,
+    points: Vec<RealPoint>,
+}
+
+impl Experiment for RealTracking {
+    const NAME: &'static str = "real-tracking";
+    type Config = Config;
+    type Point = RealPoint;
+    type Record = Record;
+
+    fn plan(args: &ExperimentArgs) -> Result<Self> {
+        refuse_simulation_flags(Self::NAME, args)?;
+        let runs = args.runs.unwrap_or(if args.quick { QUICK_RUNS } else { DEFAULT_RUNS });
+        let particles = args.particles.clone().unwrap_or_else(|| vec![1000]);
+        let algorithms = args.algorithms.clone().unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::Mixture]);
+        let training_scans = if args.quick { QUICK_TRAINING_SCANS } else { TRAINING_SCANS };
+        let config = Config {
+            datasets: DATASETS.iter().map(|s| s.to_string()).collect(),
+            algorithms: algorithms.iter().map(|a| a.name().to_string()).collect(),
+            particles: particles.clone(),
+            training_scans,
+            params: experiment_params(Algorithm::Mcl, particles[0], training_scans),
+            data: crate::datasets::data_dir(None).display().to_string(),
+            quick: args.quick,
+            seed: args.seed,
+        };
+        let data = RealData::load(Self::NAME, &DATASETS, args, &algorithms, training_scans)?;
+        let points = real_points(&DATASETS, &algorithms, &particles);
+        Ok(Self { config, data, runs, points })
     }
 
-    let mut points: BTreeMap<String, (&str, Algorithm, usize)> = BTreeMap::new();
-    for name in DATASETS {
-        for &a in &algorithms {
-            for &m in &particles {
-                points.insert(format!("{name}/{}/{m}", a.name()), (name, a, m));
-            }
-        }
+    fn config(&self) -> &Config {
+        &self.config
     }
-    let keys: Vec<String> = points.keys().cloned().collect();
-    eprintln!("{NAME}: {} points × {runs} runs into {}", keys.len(), dir.display());
-    let seed = args.seed;
-    let table = runner::execute(&dir, &keys, runs, args.shard, |key, r| {
-        let &(name, alg, m) = points.get(key).ok_or_else(|| anyhow!("unknown point {key}"))?;
-        let p = &prepared[name];
-        let params = experiment_params(alg, m, training_scans);
-        let localizer = Localizer::new(&params, &p.map, p.max_range).map_err(|e| anyhow!("{e}"))?;
+
+    fn points(&self) -> Vec<RealPoint> {
+        self.points.clone()
+    }
+
+    fn runs(&self, _point: &RealPoint) -> usize {
+        self.runs
+    }
+
+    fn run(&self, point: &RealPoint, r: u64) -> Result<Record> {
+        let name = point.dataset.as_str();
+        let p = self.data.get(name)?;
+        let params = experiment_params(point.algorithm, point.particles, self.config.training_scans);
         let (t0, start) = p.first_reference().ok_or_else(|| anyhow!("{name}: no reference pose within the log"))?;
         let options = RunOptions {
             init: Init::Known(start),
-            seed: seeded_for(seed, point_hash(key), r).next_u64(),
+            seed: run_seed(self.config.seed, point, r),
             start_time: Some(t0 - 1e-6),
             odometry_errors: None,
         };
-        let out = localizer.run(&p.log, duals.get(name), &options, &mut ())?;
+        let out = self.data.replay(name, &params, &options)?;
         let reference = p.reference.as_ref().ok_or_else(|| anyhow!("{name}: no reference"))?;
         let report = evaluate_trajectory(&out.trajectory, reference, p.relations.as_deref(), &EvalSettings::default())
             .map_err(|e| anyhow!("{name}: {e}"))?;
         let e = &report.evaluation;
-        let (rel_t, rel_r, rel_n) = match &report.relations {
-            Some(rel) => (rel.translation.mean, rel.rotation_deg.mean, rel.n_used as f64),
-            None => (f64::NAN, f64::NAN, 0.0),
-        };
-        let mut values = vec![
-            e.ate.position.rmse,
-            e.ate.position.max,
-            e.ate.heading_deg.rmse,
-            journal_put(report.within(0.25).unwrap_or(f64::NAN)),
-            journal_put(report.within(2.0).unwrap_or(f64::NAN)),
-            journal_put(rel_t),
-            journal_put(rel_r),
-            rel_n,
-            1e3 * out.filter_seconds / out.n_updates.max(1) as f64,
-        ];
-        debug_assert_eq!(values.len(), N_METRICS);
-        // The per-reference errors of the run, for the figure.
-        values.extend(errors_against(&out, reference, 0.05).into_iter().flat_map(|(t, e)| [t - t0, e]));
-        Ok(values)
-    })?;
-    if args.shard.is_some() {
-        eprintln!("{NAME}: shard done; run again without --shard once every shard has run to write the results");
-        return Ok(());
+        let relations = report.relations.as_ref().map(|rel| RelationsRecord {
+            translation_m: rel.translation.mean,
+            rotation_deg: rel.rotation_deg.mean,
+            used: rel.n_used,
+        });
+        Ok(Record {
+            ate_rmse_m: e.ate.position.rmse,
+            ate_max_m: e.ate.position.max,
+            rot_rmse_deg: e.ate.heading_deg.rmse,
+            within_025m: report.within(0.25),
+            within_2m: report.within(2.0),
+            relations,
+            update_ms: 1e3 * out.filter_seconds / out.n_updates.max(1) as f64,
+            errors: errors_against(&out, reference, 0.05).into_iter().map(|(t, e)| (t - t0, e)).collect(),
+        })
     }
 
+    fn report(&self, results: &Results<RealPoint, Record>, out: &mut Report) -> Result<()> {
+        let rows: Vec<Row> = results.iter().map(|(p, runs)| Row::of(p, runs)).collect();
+        out.csv(None, &csv(&rows))?;
+        for (k, name) in DATASETS.iter().enumerate() {
+            let suffix = (k > 0).then_some(*name);
+            out.figure(suffix, &chart(name, results), (900, 600))?;
+        }
+        out.summary(&self.markdown(&rows));
+        out.checks("Acceptance targets", &checks(&rows, self.runs));
+        if !self.data.training_notes.is_empty() {
+            out.summary(&format!("## Learned dual samplers\n\n{}", self.data.training_notes));
+        }
+        out.summary(&self.data.mapping_notes());
+        Ok(())
+    }
+}
+
+/// The summary of one point over its runs.
+struct Row {
+    point: RealPoint,
+    runs: usize,
+    rmse_mean: f64,
+    rmse_ci95: f64,
+    max: f64,
+    rot: f64,
+    within_025: f64,
+    within_2: f64,
+    rel_translation: f64,
+    rel_rotation: f64,
+    rel_used: usize,
+    update_ms: f64,
+}
+
+impl Row {
+    fn of(point: &RealPoint, runs: &[Record]) -> Self {
+        let mean = |f: &dyn Fn(&Record) -> f64| summarize(&runs.iter().map(f).collect::<Vec<f64>>()).mean;
+        let rmse = summarize(&runs.iter().map(|r| r.ate_rmse_m).collect::<Vec<f64>>());
+        let rel = |r: &Record| r.relations;
+        Row {
+            point: point.clone(),
+            runs: runs.len(),
+            rmse_mean: rmse.mean,
+            rmse_ci95: rmse.ci95,
+            max: runs.iter().map(|r| r.ate_max_m).fold(f64::NEG_INFINITY, f64::max),
+            rot: mean(&|r| r.rot_rmse_deg),
+            within_025: mean(&|r| r.within_025m.unwrap_or(f64::NAN)),
+            within_2: mean(&|r| r.within_2m.unwrap_or(f64::NAN)),
+            rel_translation: mean(&|r| rel(r).map_or(f64::NAN, |x| x.translation_m)),
+            rel_rotation: mean(&|r| rel(r).map_or(f64::NAN, |x| x.rotation_deg)),
+            rel_used: runs.first().and_then(|r| r.relations).map_or(0, |x| x.used),
+            update_ms: mean(&|r| r.update_ms),
+        }
+    }
+}
+
+fn csv(rows: &[Row]) -> Csv {
     let mut csv = Csv::new(&[
         "dataset",
         "algorithm",
@@ -187,147 +231,117 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         "relations_rot_mean_deg",
         "update_ms",
     ]);
-    let mut rows: BTreeMap<String, [f64; 5]> = BTreeMap::new();
-    let mut md = String::new();
-    let _ = writeln!(
-        md,
-        "| dataset | algorithm | particles | runs | ATE RMSE [m] | ATE max [m] | rotation RMSE [°] | time within 0.25 m | relations (translation, rotation) | ms per update |"
-    );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
-    // Rows in dataset, algorithm, particle-count order (the keys sort particle counts as text).
-    let mut ordered: Vec<(&String, &(&str, Algorithm, usize))> = points.iter().collect();
-    ordered.sort_by_key(|(_, (name, alg, m))| (*name, alg.name(), *m));
-    for (key, &(name, alg, m)) in ordered {
-        let all = runner::runs_of(&table, key, runs)?;
-        let col = |i: usize| all.iter().map(|v| journal_get(v[i])).collect::<Vec<f64>>();
-        let rmse = summarize(&col(0));
-        let max = col(1).into_iter().fold(f64::NEG_INFINITY, f64::max);
-        let rot = summarize(&col(2)).mean;
-        let within = summarize(&col(3)).mean;
-        let within2 = summarize(&col(4)).mean;
-        let rel_t = summarize(&col(5)).mean;
-        let rel_r = summarize(&col(6)).mean;
-        let rel_n = col(7).first().copied().unwrap_or(0.0);
-        let ms = summarize(&col(8)).mean;
+    for r in rows {
         csv.row(&[
-            name.to_string(),
-            alg.name().to_string(),
-            m.to_string(),
-            runs.to_string(),
-            fmt(rmse.mean, 4),
-            fmt(rmse.ci95, 4),
-            fmt(max, 4),
-            fmt(rot, 3),
-            fmt(100.0 * within, 2),
-            fmt(100.0 * within2, 2),
-            format!("{rel_n:.0}"),
-            fmt(rel_t, 4),
-            fmt(rel_r, 3),
-            fmt(ms, 3),
+            r.point.dataset.clone(),
+            r.point.algorithm.name().to_string(),
+            r.point.particles.to_string(),
+            r.runs.to_string(),
+            fmt(r.rmse_mean, 4),
+            fmt(r.rmse_ci95, 4),
+            fmt(r.max, 4),
+            fmt(r.rot, 3),
+            fmt(100.0 * r.within_025, 2),
+            fmt(100.0 * r.within_2, 2),
+            r.rel_used.to_string(),
+            fmt(r.rel_translation, 4),
+            fmt(r.rel_rotation, 3),
+            fmt(r.update_ms, 3),
         ]);
-        rows.insert(key.clone(), [rmse.mean, max, rot, within, rel_t]);
-        let rel = if rel_n > 0.0 { format!("{rel_n:.0} used: {rel_t:.3} m, {rel_r:.2}°") } else { "–".into() };
-        let _ = writeln!(
-            md,
-            "| {name} | {} | {m} | {runs} | {:.3} ± {:.3} | {max:.3} | {rot:.2} | {:.1}% | {rel} | {ms:.2} |",
-            alg.name(),
-            rmse.mean,
-            rmse.ci95,
-            100.0 * within
-        );
     }
-    csv.write(&dir.join(format!("{NAME}.csv")))?;
+    csv
+}
 
-    // Figures: the position error of the first run of each point against time, one chart per dataset.
-    for name in DATASETS {
-        let series: Vec<Series> = points
-            .iter()
-            .filter(|(_, (n, _, _))| *n == name)
-            .filter_map(|(key, &(_, alg, m))| {
-                let v = table.get(key)?.get(&0)?;
-                let pts = v[N_METRICS..].chunks_exact(2).map(|c| (c[0], c[1], 0.0)).collect();
-                Some(Series {
-                    name: format!("{}, m = {m}", label(alg)),
-                    points: pts,
-                    thick: alg == Algorithm::Mixture,
-                    dashed: false,
-                })
+/// The position error of the first run of each point against time, for one dataset.
+fn chart(dataset: &str, results: &Results<RealPoint, Record>) -> LineChart {
+    let series = results
+        .iter()
+        .filter(|(p, _)| p.dataset == dataset)
+        .filter_map(|(p, runs)| {
+            let first = runs.first()?;
+            Some(Series {
+                name: format!("{}, m = {}", algorithm_label(p.algorithm), p.particles),
+                points: first.errors.iter().map(|&(t, e)| (t, e, 0.0)).collect(),
+                thick: p.algorithm == Algorithm::Mixture,
+                dashed: false,
             })
-            .collect();
-        let chart = LineChart {
-            title: format!("Tracking on {} (run 0): position error against time", name.to_uppercase()),
-            x_label: "time since the first reference pose [s]".into(),
-            y_label: "position error [m]".into(),
-            series,
-            log_x: false,
-            log_y: false,
-            marker_x: None,
-        };
-        let stem = if name == DATASETS[0] { NAME.to_string() } else { format!("{NAME}-{name}") };
-        chart.save_png(&dir.join(format!("{stem}.png")), 900, 600)?;
-        chart.save_svg(&dir.join(format!("{stem}.svg")), 900, 600)?;
+        })
+        .collect();
+    LineChart {
+        title: format!("Tracking on {} (run 0): position error against time", dataset.to_uppercase()),
+        x_label: "time since the first reference pose [s]".into(),
+        y_label: "position error [m]".into(),
+        series,
+        log_x: false,
+        log_y: false,
+        marker_x: None,
     }
+}
 
+fn checks(rows: &[Row], runs: usize) -> Vec<Check> {
     let mut checks = Vec::new();
     for (name, target) in [("csail", 0.15), ("intel", 0.20)] {
         for alg in [Algorithm::Mcl, Algorithm::Mixture] {
-            if let Some(v) = rows.get(&format!("{name}/{}/1000", alg.name())) {
+            let found =
+                rows.iter().find(|r| r.point.dataset == name && r.point.algorithm == alg && r.point.particles == 1000);
+            if let Some(r) = found {
                 checks.push(Check {
                     what: format!("{name}: ATE RMSE of {} at 1000 particles ≤ {target} m", alg.name()),
-                    holds: v[0] <= target,
-                    detail: format!("{:.3} m, mean over {runs} runs", v[0]),
+                    holds: r.rmse_mean <= target,
+                    detail: format!("{:.3} m, mean over {runs} runs", r.rmse_mean),
                 });
             }
         }
     }
-    let mut s = String::new();
-    let _ = writeln!(s, "# real-tracking: position tracking on real logs from the first reference pose\n");
-    let _ = writeln!(
-        s,
-        "{}Each run starts at the first reference pose (a Gaussian of 0.5 m and 15° around it) and replays the log \
-         with raw odometry; the error of each reference pose is the distance to the estimate (heaviest cluster's \
-         mean) at the same scan. Parameters: nav2_amcl's defaults (likelihood field, z_hit = z_rand = 0.5, \
-         σ_hit = 0.2 m, 60 beams, alpha1…4 = 0.2, updates after 0.25 m or 0.2 rad); {runs} runs per point differing \
-         in the filter's seed. ATE RMSE is the mean over runs ± its 95% confidence half-width, ATE max the largest \
-         error of any run.\n",
-        if args.quick {
-            "**Quick mode** (fixtures: the first 200 CSAIL scans, the first 300 Intel scans and a map of them): the figures below are not the experiment's. "
-        } else {
-            ""
-        }
-    );
-    s.push_str(&md);
-    let _ = writeln!(s, "\n## Acceptance targets\n\n{}", checks_markdown(&checks));
-    if !training_notes.is_empty() {
-        let _ = writeln!(s, "## Learned dual samplers\n\n{training_notes}");
-    }
-    for (name, p) in &prepared {
-        if let Some(m) = &p.mapping {
-            let _ = writeln!(
-                s,
-                "Map of `{name}` built from the corrected log: {} × {} cells at 0.05 m, {} occupied, {} free; {:.1}% of \
-                 the corrected scans' end points on or next to an occupied cell (written to `maps/{name}-built.yaml`).\n",
-                m.width,
-                m.height,
-                m.occupied,
-                m.free,
-                100.0 * m.endpoint_hit_fraction
-            );
-        }
-    }
-    atomic_write(&dir.join("summary.md"), s.as_bytes()).context("writing summary.md")?;
-    finish_manifest(&dir, NAME, config, args.seed, runs, keys, &clock)?;
-    print_summary(&dir, NAME, &clock)
+    checks
 }
 
-/// The label of an algorithm in figures.
-pub(crate) fn label(a: Algorithm) -> String {
-    match a {
-        Algorithm::Mixture => "Mixture-MCL".into(),
-        Algorithm::Mcl => "MCL".into(),
-        Algorithm::McLRandom => "MCL + random samples".into(),
-        Algorithm::Augmented => "Augmented MCL".into(),
-        Algorithm::SensorResetting => "Sensor resetting".into(),
-        other => other.name().to_string(),
+impl RealTracking {
+    fn markdown(&self, rows: &[Row]) -> String {
+        let runs = self.runs;
+        let mut s = String::new();
+        let _ = writeln!(s, "# real-tracking: position tracking on real logs from the first reference pose\n");
+        let quick = if self.config.quick {
+            "**Quick mode** (the first 200 CSAIL scans, the first 300 Intel scans and a map of them): the figures \
+             below are not the experiment's. "
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            s,
+            "{quick}Each run starts at the first reference pose (a Gaussian of 0.5 m and 15° around it) and replays \
+             the log with raw odometry; the error of each reference pose is the distance to the estimate (heaviest \
+             cluster's mean) at the same scan. Parameters: nav2_amcl's defaults (likelihood field, z_hit = z_rand = \
+             0.5, σ_hit = 0.2 m, 60 beams, alpha1…4 = 0.2, updates after 0.25 m or 0.2 rad); {runs} runs per point \
+             differing in the filter's seed. ATE RMSE is the mean over runs ± its 95% confidence half-width, ATE max \
+             the largest error of any run.\n"
+        );
+        let _ = writeln!(
+            s,
+            "| dataset | algorithm | particles | runs | ATE RMSE [m] | ATE max [m] | rotation RMSE [°] | time within \
+             0.25 m | relations (translation, rotation) | ms per update |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+        for r in rows {
+            let rel = if r.rel_used > 0 {
+                format!("{} used: {:.3} m, {:.2}°", r.rel_used, r.rel_translation, r.rel_rotation)
+            } else {
+                "–".into()
+            };
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {runs} | {:.3} ± {:.3} | {:.3} | {:.2} | {:.1}% | {rel} | {:.2} |",
+                r.point.dataset,
+                r.point.algorithm.name(),
+                r.point.particles,
+                r.rmse_mean,
+                r.rmse_ci95,
+                r.max,
+                r.rot,
+                100.0 * r.within_025,
+                r.update_ms
+            );
+        }
+        s
     }
 }

@@ -5,21 +5,19 @@
 //! Every point records the error at each of the 100 steps, so both figures come from the same runs; at each noise
 //! level every particle count and algorithm sees the same simulated worlds.
 
-use super::common::{
-    Csv, ExperimentArgs, finish_manifest, fmt, init_threads, per_step, prepare_out_dir, print_summary,
-};
-use crate::output::atomic_write;
+use super::common::ExperimentArgs;
+use super::harness::{Csv, Experiment, Report, fmt};
+use super::kidnap::{Curve, per_step};
+use super::labels::algorithm_label;
 use crate::plot::{LineChart, Series};
-use crate::runner::{self, Stopwatch, point_hash};
+use crate::runner::{Point, Results, point_hash};
 use crate::stats::Summary;
-use anyhow::{Context, Result, anyhow};
+use anyhow::Result;
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
 use mcl_scenarios::landmark::LandmarkConfig;
 use serde::Serialize;
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-const NAME: &str = "sample-size";
 const DEFAULT_PARTICLES: [usize; 8] = [50, 100, 200, 500, 1000, 2000, 5000, 10_000];
 const QUICK_PARTICLES: [usize; 3] = [50, 500, 2000];
 const DEFAULT_NOISE: [f64; 2] = [0.01, 0.2];
@@ -29,127 +27,139 @@ const FIG5_PARTICLES: [usize; 3] = [100, 1000, 10_000];
 const DEFAULT_RUNS: usize = 200;
 const QUICK_RUNS: usize = 6;
 
+/// What the runs depend on.
 #[derive(Clone, Debug, Serialize)]
-struct Config {
+pub struct Config {
     scenario: LandmarkConfig,
     filter: FilterParams,
     particles: Vec<usize>,
     noise_levels: Vec<f64>,
-    algorithms: Vec<String>,
+    #[serde(serialize_with = "super::labels::ser_algorithms")]
+    algorithms: Vec<Algorithm>,
     seed: u64,
 }
 
-fn key(alg: Algorithm, m: usize, noise: f64) -> String {
-    format!("{}/{m}/{noise}", alg.name())
+/// An algorithm at a particle count and noise level.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SizePoint {
+    /// The filter.
+    pub algorithm: Algorithm,
+    /// m.
+    pub particles: usize,
+    /// The camera's noise level.
+    pub noise: f64,
 }
 
-/// Runs the sample-size experiment.
-pub fn run(args: &ExperimentArgs) -> Result<()> {
-    args.validate()?;
-    init_threads(args.threads);
-    let clock = Stopwatch::start();
-    let runs = args.runs.unwrap_or(if args.quick { QUICK_RUNS } else { DEFAULT_RUNS });
-    let particles = args
-        .particles
-        .clone()
-        .unwrap_or_else(|| if args.quick { QUICK_PARTICLES.to_vec() } else { DEFAULT_PARTICLES.to_vec() });
-    let noise_levels = args.noise.clone().unwrap_or_else(|| DEFAULT_NOISE.to_vec());
-    let algorithms = args.algorithms.clone().unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::Mixture]);
-    let base = LandmarkConfig::default();
-    let filter = args.filter_params(&FilterParams::default())?;
-    ExperimentArgs::check_filter(&filter, &algorithms)?;
-    let dir = args.out_dir(NAME);
-    let config = Config {
-        scenario: base.clone(),
-        filter: filter.clone(),
-        particles: particles.clone(),
-        noise_levels: noise_levels.clone(),
-        algorithms: algorithms.iter().map(|a| a.name().to_string()).collect(),
-        seed: args.seed,
-    };
-    prepare_out_dir(&dir, &config, args.fresh)?;
-    let mut points: BTreeMap<String, (Algorithm, usize, f64)> = BTreeMap::new();
-    for &a in &algorithms {
-        for &m in &particles {
-            for &p in &noise_levels {
-                points.insert(key(a, m, p), (a, m, p));
+impl Point for SizePoint {
+    fn key(&self) -> String {
+        format!("{}/{}/{}", self.algorithm.name(), self.particles, self.noise)
+    }
+}
+
+/// The sample-size experiment.
+pub struct SampleSize {
+    config: Config,
+    runs: usize,
+}
+
+impl Experiment for SampleSize {
+    const NAME: &'static str = "sample-size";
+    type Config = Config;
+    type Point = SizePoint;
+    type Record = Curve;
+
+    fn plan(args: &ExperimentArgs) -> Result<Self> {
+        let runs = args.runs.unwrap_or(if args.quick { QUICK_RUNS } else { DEFAULT_RUNS });
+        let particles = args
+            .particles
+            .clone()
+            .unwrap_or_else(|| if args.quick { QUICK_PARTICLES.to_vec() } else { DEFAULT_PARTICLES.to_vec() });
+        let noise_levels = args.noise.clone().unwrap_or_else(|| DEFAULT_NOISE.to_vec());
+        let algorithms = args.algorithms.clone().unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::Mixture]);
+        let filter = args.filter_params(&FilterParams::default())?;
+        ExperimentArgs::check_filter(&filter, &algorithms)?;
+        if runs == DEFAULT_RUNS && !args.quick {
+            eprintln!(
+                "sample-size: the article used 1000 runs per point; that takes about five times as long: pass --runs 1000"
+            );
+        }
+        let scenario = LandmarkConfig::default();
+        Ok(Self { config: Config { scenario, filter, particles, noise_levels, algorithms, seed: args.seed }, runs })
+    }
+
+    fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// In the order of their keys, as the table lists them.
+    fn points(&self) -> Vec<SizePoint> {
+        let c = &self.config;
+        let mut points: Vec<SizePoint> = c
+            .algorithms
+            .iter()
+            .flat_map(|&algorithm| {
+                c.particles.iter().flat_map(move |&particles| {
+                    c.noise_levels.iter().map(move |&noise| SizePoint { algorithm, particles, noise })
+                })
+            })
+            .collect();
+        points.sort_by_key(Point::key);
+        points.dedup_by_key(|p| p.key());
+        points
+    }
+
+    fn runs(&self, _point: &SizePoint) -> usize {
+        self.runs
+    }
+
+    fn run(&self, p: &SizePoint, r: u64) -> Result<Curve> {
+        let c = &self.config;
+        let scenario = LandmarkConfig { noise: p.noise, ..c.scenario.clone() };
+        let world = scenario.simulate(&mut seeded_for(c.seed, point_hash(&format!("world/{}", p.noise)), r))?;
+        let params = FilterParams { algorithm: p.algorithm, particles: p.particles, ..c.filter.clone() };
+        let errors_cm = scenario.run_filter(&params, &world, seeded_for(c.seed, point_hash(&p.key()), r))?;
+        Ok(Curve { errors_cm })
+    }
+
+    fn report(&self, results: &Results<SizePoint, Curve>, out: &mut Report) -> Result<()> {
+        let curves: Vec<(SizePoint, Vec<Summary>)> = results.iter().map(|(p, runs)| (*p, per_step(runs))).collect();
+        let mut csv = Csv::new(&["algorithm", "particles", "step", "runs", "mean_error_cm", "ci95_cm", "noise"]);
+        for (p, curve) in &curves {
+            for (t, s) in curve.iter().enumerate() {
+                csv.row(&[
+                    p.algorithm.name().to_string(),
+                    p.particles.to_string(),
+                    (t + 1).to_string(),
+                    s.n.to_string(),
+                    fmt(s.mean, 2),
+                    fmt(s.ci95, 2),
+                    p.noise.to_string(),
+                ]);
             }
         }
-    }
-    let keys: Vec<String> = points.keys().cloned().collect();
-    eprintln!(
-        "{NAME}: {} points × {runs} runs into {}{}",
-        keys.len(),
-        dir.display(),
-        if runs == DEFAULT_RUNS && !args.quick {
-            " (the article used 1000 runs per point; that takes about five times as long: pass --runs 1000)"
-        } else {
-            ""
+        out.csv(None, &csv)?;
+        out.figure(None, &self.against_m(&curves), (900, 600))?;
+        if let Some(fig5) = fig5(&curves) {
+            out.png("fig5", &fig5, (900, 600))?;
         }
-    );
-    let seed = args.seed;
-    let table = runner::execute(&dir, &keys, runs, args.shard, |k, r| {
-        let &(alg, m, noise) = points.get(k).ok_or_else(|| anyhow!("unknown point {k}"))?;
-        let scenario = LandmarkConfig { noise, ..base.clone() };
-        let world = scenario.simulate(&mut seeded_for(seed, point_hash(&format!("world/{noise}")), r))?;
-        let params = FilterParams { algorithm: alg, particles: m, ..filter.clone() };
-        Ok(scenario.run_filter(&params, &world, seeded_for(seed, point_hash(k), r))?)
-    })?;
-    if args.shard.is_some() {
-        eprintln!("{NAME}: shard done; run again without --shard once every shard has run to write the results");
-        return Ok(());
+        out.summary(&self.markdown(&curves));
+        Ok(())
     }
-    let curves: BTreeMap<String, Vec<Summary>> =
-        keys.iter().map(|k| Ok((k.clone(), per_step(&table, k, runs)?))).collect::<Result<_>>()?;
-    let last = |k: &str| curves.get(k).and_then(|c| c.last().copied());
+}
 
-    let mut csv = Csv::new(&["algorithm", "particles", "step", "runs", "mean_error_cm", "ci95_cm", "noise"]);
-    for (k, &(alg, m, noise)) in &points {
-        for (t, s) in curves[k].iter().enumerate() {
-            csv.row(&[
-                alg.name().to_string(),
-                m.to_string(),
-                (t + 1).to_string(),
-                s.n.to_string(),
-                fmt(s.mean, 2),
-                fmt(s.ci95, 2),
-                noise.to_string(),
-            ]);
-        }
-    }
-    csv.write(&dir.join(format!("{NAME}.csv")))?;
+/// The summary after the last step of the point `(a, m, noise)`.
+fn last(curves: &[(SizePoint, Vec<Summary>)], a: Algorithm, m: usize, noise: f64) -> Option<Summary> {
+    let found = curves.iter().find(|(p, _)| p.algorithm == a && p.particles == m && p.noise == noise);
+    found.and_then(|(_, c)| c.last().copied())
+}
 
-    let alg_label =
-        |a: Algorithm| if a == Algorithm::Mixture { "Mixture-MCL".to_string() } else { a.name().to_uppercase() };
-    let mut series = Vec::new();
-    for &a in &algorithms {
-        for &p in &noise_levels {
-            series.push(Series {
-                name: format!("{}, {:.0}% noise", alg_label(a), p * 100.0),
-                points: particles
-                    .iter()
-                    .filter_map(|&m| last(&key(a, m, p)).map(|s| (m as f64, s.mean, s.ci95)))
-                    .collect(),
-                thick: a == Algorithm::Mixture,
-                dashed: p < 0.05,
-            });
-        }
-    }
-    let chart = LineChart {
-        title: "Error after 100 steps against the number of samples (landmark scenario)".into(),
-        x_label: "number of samples m (log scale)".into(),
-        y_label: "error after 100 steps [cm]".into(),
-        series,
-        log_x: true,
-        log_y: false,
-        marker_x: None,
-    };
-    chart.save_png(&dir.join(format!("{NAME}.png")), 900, 600)?;
-    chart.save_svg(&dir.join(format!("{NAME}.svg")), 900, 600)?;
-    let fig5: Vec<Series> = FIG5_PARTICLES
+/// Fig. 5: MCL's error against the number of steps at 20% noise, for three sample set sizes.
+fn fig5(curves: &[(SizePoint, Vec<Summary>)]) -> Option<LineChart> {
+    let series: Vec<Series> = FIG5_PARTICLES
         .iter()
         .filter_map(|&m| {
-            let c = curves.get(&key(Algorithm::Mcl, m, 0.2))?;
+            let (_, c) =
+                curves.iter().find(|(p, _)| p.algorithm == Algorithm::Mcl && p.particles == m && p.noise == 0.2)?;
             Some(Series {
                 name: format!("MCL, m = {m}"),
                 points: c.iter().enumerate().map(|(t, s)| ((t + 1) as f64, s.mean, s.ci95)).collect(),
@@ -158,56 +168,77 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             })
         })
         .collect();
-    if !fig5.is_empty() {
+    (!series.is_empty()).then(|| LineChart {
+        title: "Fig. 5: average error of MCL against the number of steps (20% noise)".into(),
+        x_label: "step".into(),
+        y_label: "error [cm]".into(),
+        series,
+        log_x: false,
+        log_y: false,
+        marker_x: None,
+    })
+}
+
+impl SampleSize {
+    fn against_m(&self, curves: &[(SizePoint, Vec<Summary>)]) -> LineChart {
+        let c = &self.config;
+        let mut series = Vec::new();
+        for &a in &c.algorithms {
+            for &p in &c.noise_levels {
+                series.push(Series {
+                    name: format!("{}, {:.0}% noise", algorithm_label(a), p * 100.0),
+                    points: c
+                        .particles
+                        .iter()
+                        .filter_map(|&m| last(curves, a, m, p).map(|s| (m as f64, s.mean, s.ci95)))
+                        .collect(),
+                    thick: a == Algorithm::Mixture,
+                    dashed: p < 0.05,
+                });
+            }
+        }
         LineChart {
-            title: "Fig. 5: average error of MCL against the number of steps (20% noise)".into(),
-            x_label: "step".into(),
-            y_label: "error [cm]".into(),
-            series: fig5,
-            log_x: false,
+            title: "Error after 100 steps against the number of samples (landmark scenario)".into(),
+            x_label: "number of samples m (log scale)".into(),
+            y_label: "error after 100 steps [cm]".into(),
+            series,
+            log_x: true,
             log_y: false,
             marker_x: None,
         }
-        .save_png(&dir.join("fig5.png"), 900, 600)?;
     }
 
-    let mut s = String::new();
-    let _ = writeln!(s, "# sample-size: error against the number of samples (Figs. 5 and 7b)\n");
-    let _ = writeln!(
-        s,
-        "Landmark scenario of SPEC §4, global localisation, {runs} runs per point; mean error after 100 steps in cm \
-         ± 95% confidence half-width. The article (Fig. 5, 1000 runs, 20% noise): MCL's error falls with the \
-         number of steps and with m; (Fig. 7b, real robot, real time) the best m lies between 1,000 and 5,000. \
-         SPEC §4 expects plain MCL at 1% noise to need m = 10,000 to reach about 30 cm, where Mixture-MCL needs \
-         1,000.\n"
-    );
-    let _ = write!(s, "| m |");
-    for &a in &algorithms {
-        for &p in &noise_levels {
-            let _ = write!(s, " {}, {:.0}% |", alg_label(a), p * 100.0);
-        }
-    }
-    let _ = writeln!(s);
-    let _ = write!(s, "|---|");
-    for _ in 0..algorithms.len() * noise_levels.len() {
-        s.push_str("---|");
-    }
-    let _ = writeln!(s);
-    for &m in &particles {
-        let _ = write!(s, "| {m} |");
-        for &a in &algorithms {
-            for &p in &noise_levels {
-                match last(&key(a, m, p)) {
-                    Some(v) => {
-                        let _ = write!(s, " {:.1} ± {:.1} |", v.mean, v.ci95);
-                    }
-                    None => s.push_str(" – |"),
-                }
+    fn markdown(&self, curves: &[(SizePoint, Vec<Summary>)]) -> String {
+        let c = &self.config;
+        let mut s = String::new();
+        let _ = writeln!(s, "# sample-size: error against the number of samples (Figs. 5 and 7b)\n");
+        let _ = writeln!(
+            s,
+            "Landmark scenario (docs/experiments.md), global localisation, {} runs per point; mean error after 100 \
+             steps in cm ± 95% confidence half-width. The article (Fig. 5, 1000 runs, 20% noise): MCL's error falls \
+             with the number of steps and with m; (Fig. 7b, real robot, real time) the best m lies between 1,000 and \
+             5,000.\n",
+            self.runs
+        );
+        let _ = write!(s, "| m |");
+        for &a in &c.algorithms {
+            for &p in &c.noise_levels {
+                let _ = write!(s, " {}, {:.0}% |", algorithm_label(a), p * 100.0);
             }
         }
-        let _ = writeln!(s);
+        let _ = write!(s, "\n|---|{}\n", "---|".repeat(c.algorithms.len() * c.noise_levels.len()));
+        for &m in &c.particles {
+            let _ = write!(s, "| {m} |");
+            for &a in &c.algorithms {
+                for &p in &c.noise_levels {
+                    let _ = match last(curves, a, m, p) {
+                        Some(v) => write!(s, " {:.1} ± {:.1} |", v.mean, v.ci95),
+                        None => write!(s, " – |"),
+                    };
+                }
+            }
+            s.push('\n');
+        }
+        s
     }
-    atomic_write(&dir.join("summary.md"), s.as_bytes()).context("writing summary.md")?;
-    finish_manifest(&dir, NAME, &config, seed, runs, keys, &clock)?;
-    print_summary(&dir, NAME, &clock)
 }

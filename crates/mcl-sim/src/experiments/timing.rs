@@ -1,7 +1,7 @@
 //! `timing`: the article's Figs. 21 and 22 (§6.4) — the time of one filter update against the number of samples m,
 //! for MCL and Mixture-MCL, the share of a Mixture-MCL update spent building the belief tree, prediction against
 //! correction, expected ranges cast on line against read from a precomputed range table, and laser against sonar;
-//! each on 1 and 2 threads (SPEC §7).
+//! each on 1 and 2 threads.
 //!
 //! # What is measured
 //!
@@ -21,29 +21,30 @@
 //!
 //! The simulated worlds and the filters are seeded by (seed, configuration) as in every experiment, so the filters
 //! compute the same numbers on every run; **the times are measurements and are not reproducible bit for bit**:
-//! they depend on the machine, its load and its caches. The experiment therefore keeps no run journal, never
-//! resumes, and refuses `--shard` (times from different processes or machines do not combine). The load average
-//! at the start and the end is written into the summary and the manifest.
+//! they depend on the machine, its load and its caches. The experiment therefore runs one measurement at a time,
+//! never resumes, and refuses `--shard` (times from different processes or machines do not combine). The load
+//! average at the start and the end is written into the summary and the manifest.
 
-use super::common::{Check, Csv, ExperimentArgs, checks_markdown, finish_manifest, fmt, print_summary};
-use crate::output::atomic_write;
+use super::common::ExperimentArgs;
+use super::harness::{Check, Csv, Experiment, Report, fmt};
+use super::labels::algorithm_label;
 use crate::plot::{LineChart, Series};
-use crate::runner::{Stopwatch, point_hash};
+use crate::runner::{Point, Results, point_hash};
+use crate::stats::median;
 use anyhow::{Context, Result, bail};
 use mcl_filter::{
     Algorithm, BackwardMotion, DualSampler, Either, FilterParams, MotionDensity, ParticleFilter, Proposal, SensorModel,
     StepContext, StepReport, UniformBox, seeded_for,
 };
-use mcl_geometry::Point2;
-use mcl_geometry::PoseBox;
-use mcl_scenarios::landmark::LandmarkConfig;
-use mcl_scenarios::map_world::{StartKind, odometry_model};
-use mcl_scenarios::range::{RangeModel, RangeScenarioConfig, RangeSensor};
-use mcl_sensors::{BearingCameraParams, BearingDualSampler, RaycastBackend};
-use serde::Serialize;
+use mcl_geometry::{Point2, PoseBox};
+use mcl_motion::OdometryModel;
+use mcl_scenarios::landmark::{self, LandmarkConfig};
+use mcl_scenarios::map_world::{RunWorld, StartKind, odometry_model};
+use mcl_scenarios::range::{RangeModel, RangeScenarioConfig, RangeSensor, RangeWorld};
+use mcl_sensors::{BearingCamera, BearingCameraParams, BearingDualSampler, RangeScan, RaycastBackend};
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
-const NAME: &str = "timing";
 /// Updates run before the timed ones (caches, allocation of the particle arrays and the tree).
 pub const WARMUP: usize = 2;
 const DEFAULT_PARTICLES: [usize; 5] = [100, 1_000, 10_000, 100_000, 1_000_000];
@@ -68,61 +69,117 @@ fn timed_updates(m: usize, quick: bool) -> usize {
     }
 }
 
+/// The sensor of a measurement.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sensor {
+    /// The landmark scenario's bearing camera.
+    Bearing,
+    /// The 60-beam laser in the office.
+    Laser,
+    /// The 12-transducer sonar ring in the office.
+    Sonar,
+}
+
+/// How the expected ranges are obtained.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Raycast {
+    /// No ranges (the bearing camera).
+    None,
+    /// Cast on line for every particle.
+    Online,
+    /// Read from the precomputed range table.
+    Table,
+}
+
+impl Sensor {
+    fn name(self) -> &'static str {
+        match self {
+            Sensor::Bearing => "bearing",
+            Sensor::Laser => "laser",
+            Sensor::Sonar => "sonar",
+        }
+    }
+}
+
+impl Raycast {
+    fn name(self) -> &'static str {
+        match self {
+            Raycast::None => "none",
+            Raycast::Online => "online",
+            Raycast::Table => "table",
+        }
+    }
+}
+
 /// The sensor and its way of obtaining expected ranges.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-struct SensorCase {
-    /// `bearing`, `laser` or `sonar`.
-    sensor: &'static str,
-    /// `none` (bearing camera), `online` or `table`.
-    raycast: &'static str,
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SensorCase {
+    /// The sensor.
+    pub sensor: Sensor,
+    /// How its expected ranges are obtained.
+    pub raycast: Raycast,
 }
 
 impl SensorCase {
     fn label(&self) -> String {
         match self.raycast {
-            "none" => "landmarks (bearing camera)".to_string(),
-            r => format!("{} ({})", self.sensor, if r == "table" { "range table" } else { "on line" }),
+            Raycast::None => "landmarks (bearing camera)".to_string(),
+            Raycast::Table => format!("{} (range table)", self.sensor.name()),
+            Raycast::Online => format!("{} (on line)", self.sensor.name()),
         }
     }
 }
 
 /// What the measurements depend on (written to the manifest).
 #[derive(Clone, Debug, Serialize)]
-struct Config {
+pub struct Config {
     particles: Vec<usize>,
-    algorithms: Vec<&'static str>,
+    #[serde(serialize_with = "super::labels::ser_algorithms")]
+    algorithms: Vec<Algorithm>,
     threads: Vec<usize>,
     online_max_particles: usize,
     warmup_updates: usize,
     timed_updates: Vec<(usize, usize)>,
+    /// Timed updates given on the command line (`--runs`), for every m.
+    fixed_updates: Option<usize>,
     landmark: LandmarkConfig,
     laser: RangeScenarioConfig,
     sonar: RangeScenarioConfig,
     filter: FilterParams,
     load_average_start: String,
     seed: u64,
+    reproducible: &'static str,
 }
 
-/// One measured configuration: the step reports of its timed updates.
-struct Measured {
-    case: SensorCase,
-    algorithm: Algorithm,
-    particles: usize,
-    threads: usize,
-    reports: Vec<StepReport>,
-    bytes_per_particle: f64,
+/// One scenario at one m: every back-end, algorithm and thread count measured side by side.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TimingPoint {
+    /// The scenario's sensor.
+    pub sensor: Sensor,
+    /// m.
+    pub particles: usize,
 }
 
-/// The figures of one row of the CSV.
-#[derive(Clone, Debug)]
-struct Row {
+impl Point for TimingPoint {
+    fn key(&self) -> String {
+        format!("timing/{}/{}", self.sensor.name(), self.particles)
+    }
+}
+
+/// The figures of one measured configuration (one row of the CSV).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Row {
     case: SensorCase,
+    #[serde(with = "algorithm_name")]
     algorithm: Algorithm,
     particles: usize,
     threads: usize,
     updates: usize,
     update_us_median: f64,
     update_us_mean: f64,
+    #[serde(with = "crate::output::float")]
     tree_build_share: f64,
     predict_us: f64,
     correct_us: f64,
@@ -133,18 +190,33 @@ struct Row {
     totals: Vec<f64>,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
+/// Algorithms by their command-line names in records.
+mod algorithm_name {
+    use mcl_filter::Algorithm;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(a: &Algorithm, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(a.name())
     }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Algorithm, D::Error> {
+        String::deserialize(d)?.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// The step reports of one configuration's timed updates.
+struct Measured {
+    case: SensorCase,
+    algorithm: Algorithm,
+    particles: usize,
+    threads: usize,
+    reports: Vec<StepReport>,
+    bytes_per_particle: f64,
 }
 
 impl Measured {
     fn row(&self) -> Row {
-        let t = |f: fn(&StepReport) -> f64| median(self.reports.iter().map(f).collect());
+        let t = |f: fn(&StepReport) -> f64| median(&self.reports.iter().map(f).collect::<Vec<f64>>());
         let total: f64 = self.reports.iter().map(|r| r.timing.total_us).sum();
         let tree: f64 = self.reports.iter().map(|r| r.timing.tree_us).sum();
         Row {
@@ -166,61 +238,134 @@ impl Measured {
     }
 }
 
-/// The plan of a run from the flags.
-struct Plan {
-    particles: Vec<usize>,
-    algorithms: Vec<Algorithm>,
-    threads: Vec<usize>,
-    updates: Option<usize>,
-    quick: bool,
-}
-
-impl Plan {
-    fn from_args(args: &ExperimentArgs) -> Self {
-        let particles = args
-            .particles
-            .clone()
-            .unwrap_or_else(|| if args.quick { QUICK_PARTICLES.to_vec() } else { DEFAULT_PARTICLES.to_vec() });
-        let algorithms = args.algorithms.clone().unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::Mixture]);
-        let mut threads = vec![1, args.threads.unwrap_or(2)];
-        threads.dedup();
-        Self { particles, algorithms, threads, updates: args.runs, quick: args.quick }
-    }
-
-    fn updates(&self, m: usize) -> usize {
-        self.updates.unwrap_or_else(|| timed_updates(m, self.quick))
-    }
-
-    fn max_updates(&self) -> usize {
-        self.particles.iter().map(|&m| self.updates(m)).max().unwrap_or(1)
-    }
-}
-
-/// The 1-minute load average from /proc/loadavg (empty where unavailable).
+/// The 1-minute, 5-minute and 15-minute load averages from /proc/loadavg (empty where unavailable).
 fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_default()
 }
 
-/// Runs the timing experiment.
-pub fn run(args: &ExperimentArgs) -> Result<()> {
-    args.validate()?;
-    if args.shard.is_some() {
-        bail!("{NAME} measures time on this machine; its results cannot be split across processes (drop --shard)");
-    }
-    let clock = Stopwatch::start();
-    let plan = Plan::from_args(args);
-    let dir = args.out_dir(NAME);
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let filter = args.filter_params(&FilterParams::default())?;
-    ExperimentArgs::check_filter(&filter, &plan.algorithms)?;
-    let steps = WARMUP + plan.max_updates();
+/// The landmark scenario's recorded run and models.
+struct LandmarkSetup {
+    world: landmark::World,
+    motion: OdometryModel,
+    camera: BearingCamera,
+    dual: BearingDualSampler,
+    uniform: UniformBox,
+    root: PoseBox,
+}
 
+/// A range scenario's world, recorded run, on-line model and start.
+struct RangeSetup {
+    world: RangeWorld,
+    run: RunWorld<RangeScan>,
+    online: RangeModel,
+    motion: OdometryModel,
+    start: StartKind,
+}
+
+/// The timing experiment.
+pub struct Timing {
+    config: Config,
+    landmark: LandmarkSetup,
+    laser: RangeSetup,
+    sonar: RangeSetup,
+    pools: Vec<(usize, rayon::ThreadPool)>,
+}
+
+impl Experiment for Timing {
+    const NAME: &'static str = "timing";
+    type Config = Config;
+    type Point = TimingPoint;
+    type Record = Vec<Row>;
+    const MEASURES_TIME: bool = true;
+
+    fn plan(args: &ExperimentArgs) -> Result<Self> {
+        let config = plan_config(args)?;
+        eprintln!(
+            "timing: m = {:?}, {} thread counts, load average {}; times are measurements (not reproducible bit for \
+             bit)",
+            config.particles,
+            config.threads.len(),
+            config.load_average_start
+        );
+        let pools = config
+            .threads
+            .iter()
+            .map(|&t| Ok((t, rayon::ThreadPoolBuilder::new().num_threads(t).build()?)))
+            .collect::<Result<_>>()?;
+        let landmark = landmark_setup(&config.landmark, args.seed)?;
+        let cache = args.cache_dir(Self::NAME);
+        let laser = range_setup(&config.laser, &cache, args.seed)?;
+        let sonar = range_setup(&config.sonar, &cache, args.seed)?;
+        Ok(Self { config, landmark, laser, sonar, pools })
+    }
+
+    fn config(&self) -> &Config {
+        &self.config
+    }
+
+    fn points(&self) -> Vec<TimingPoint> {
+        [Sensor::Bearing, Sensor::Laser, Sensor::Sonar]
+            .into_iter()
+            .flat_map(|sensor| self.config.particles.iter().map(move |&particles| TimingPoint { sensor, particles }))
+            .collect()
+    }
+
+    fn runs(&self, _point: &TimingPoint) -> usize {
+        1
+    }
+
+    fn run(&self, p: &TimingPoint, _run: u64) -> Result<Vec<Row>> {
+        let m = p.particles;
+        let measured = match p.sensor {
+            Sensor::Bearing => {
+                let l = &self.landmark;
+                let models = Models { motion: &l.motion, dual: &l.dual, uniform: &l.uniform, root: l.root };
+                let case = SensorCase { sensor: Sensor::Bearing, raycast: Raycast::None };
+                let init = |f: &mut ParticleFilter| -> Result<()> {
+                    f.init_from_proposal(&l.uniform);
+                    Ok(())
+                };
+                let run = (l.world.odometry.as_slice(), l.world.readings.as_slice());
+                self.measure(&models, &[(case, &l.camera)], run, &init, m)?
+            }
+            Sensor::Laser => self.measure_range(&self.laser, Sensor::Laser, m)?,
+            Sensor::Sonar => self.measure_range(&self.sonar, Sensor::Sonar, m)?,
+        };
+        Ok(measured.iter().map(Measured::row).collect())
+    }
+
+    fn report(&self, results: &Results<TimingPoint, Vec<Row>>, out: &mut Report) -> Result<()> {
+        let rows: Vec<Row> = results.iter().flat_map(|(_, runs)| runs.iter().flatten().cloned()).collect();
+        out.csv(None, &csv(&rows))?;
+        figures(&rows, out)?;
+        out.summary(&self.markdown(&rows));
+        out.checks("Performance targets, checked on these measurements", &checks(&rows));
+        Ok(())
+    }
+
+    fn manifest_extra(&self) -> serde_json::Value {
+        serde_json::json!({ "load_average_end": load_average() })
+    }
+}
+
+fn plan_config(args: &ExperimentArgs) -> Result<Config> {
+    let particles = args
+        .particles
+        .clone()
+        .unwrap_or_else(|| if args.quick { QUICK_PARTICLES.to_vec() } else { DEFAULT_PARTICLES.to_vec() });
+    let algorithms = args.algorithms.clone().unwrap_or_else(|| vec![Algorithm::Mcl, Algorithm::Mixture]);
+    let mut threads = vec![1, args.threads.unwrap_or(2)];
+    threads.dedup();
+    let updates = |m: usize| args.runs.unwrap_or_else(|| timed_updates(m, args.quick));
+    let steps = WARMUP + particles.iter().map(|&m| updates(m)).max().unwrap_or(1);
+    let filter = args.filter_params(&FilterParams::default())?;
+    ExperimentArgs::check_filter(&filter, &algorithms)?;
     let range_noise = match args.noise.as_deref() {
         None => RANGE_NOISE,
         Some([p]) => *p,
-        Some(_) => bail!("{NAME} takes one noise level (--noise P)"),
+        Some(_) => bail!("timing takes one noise level (--noise P)"),
     };
     let range_cfg = |sensor| {
         let mut cfg = RangeScenarioConfig::new(sensor, range_noise);
@@ -237,154 +382,61 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         }
         cfg
     };
-    let (laser_cfg, sonar_cfg) = (range_cfg(RangeSensor::Laser), range_cfg(RangeSensor::Sonar));
-    let landmark = LandmarkConfig {
-        noise: args.noise.as_deref().map_or(LANDMARK_NOISE, |p| p[0]),
-        steps,
-        ..LandmarkConfig::default()
-    };
-    let config = Config {
-        particles: plan.particles.clone(),
-        algorithms: plan.algorithms.iter().map(|a| a.name()).collect(),
-        threads: plan.threads.clone(),
+    let noise = args.noise.as_deref().map_or(LANDMARK_NOISE, |p| p[0]);
+    Ok(Config {
+        timed_updates: particles.iter().map(|&m| (m, updates(m))).collect(),
+        fixed_updates: args.runs,
+        particles,
+        algorithms,
+        threads,
         online_max_particles: ONLINE_MAX_PARTICLES,
         warmup_updates: WARMUP,
-        timed_updates: plan.particles.iter().map(|&m| (m, plan.updates(m))).collect(),
-        landmark: landmark.clone(),
-        laser: laser_cfg.clone(),
-        sonar: sonar_cfg.clone(),
-        filter: filter.clone(),
+        landmark: LandmarkConfig { noise, steps, ..LandmarkConfig::default() },
+        laser: range_cfg(RangeSensor::Laser),
+        sonar: range_cfg(RangeSensor::Sonar),
+        filter,
         load_average_start: load_average(),
         seed: args.seed,
-    };
-    eprintln!(
-        "{NAME}: m = {:?}, {} thread counts, load average {}; times are measurements (not reproducible bit for bit)",
-        plan.particles,
-        plan.threads.len(),
-        config.load_average_start
-    );
-    let pools: Vec<(usize, rayon::ThreadPool)> = plan
-        .threads
-        .iter()
-        .map(|&t| Ok((t, rayon::ThreadPoolBuilder::new().num_threads(t).build()?)))
-        .collect::<Result<_>>()?;
-
-    let mut measured = Vec::new();
-    // The landmark scenario: bearing camera, exact dual sampler, global localisation.
-    {
-        let world = landmark.simulate(&mut seeded_for(args.seed, point_hash("timing/landmark/world"), 0))?;
-        let [alpha1, alpha2, alpha3, alpha4] = landmark.odometry_alphas;
-        let motion = mcl_motion::OdometryParams { alpha1, alpha2, alpha3, alpha4, ..Default::default() }.validate()?;
-        let landmarks = landmark.landmarks.iter().map(|l| Point2::new(l[0], l[1])).collect();
-        let mut p = BearingCameraParams::at_noise_level(landmarks, landmark.noise);
-        p.half_fov_deg = landmark.half_fov_deg;
-        p.max_range = landmark.max_range;
-        let camera = p.validate()?;
-        let dual = BearingDualSampler::new(camera.clone(), landmark.arena_rect());
-        let root = landmark.root();
-        let uniform = UniformBox::new(root)?;
-        let case = SensorCase { sensor: "bearing", raycast: "none" };
-        let models = Models { motion: &motion, dual: &dual, uniform: &uniform, root };
-        let init = |f: &mut ParticleFilter| -> Result<()> {
-            f.init_from_proposal(&uniform);
-            Ok(())
-        };
-        for &m in &plan.particles {
-            let cases = [(case, &camera)];
-            measured.extend(measure(
-                &models,
-                &cases,
-                &world.odometry,
-                &world.readings,
-                &init,
-                &plan,
-                &filter,
-                m,
-                &pools,
-                args.seed,
-            )?);
-        }
-    }
-    // The office with the laser, then with the sonar ring; each with the range table and on line.
-    for cfg in [&laser_cfg, &sonar_cfg] {
-        let sensor_name = match cfg.sensor {
-            RangeSensor::Laser => "laser",
-            RangeSensor::Sonar => "sonar",
-        };
-        let world = super::common::range_world(cfg, &args.cache_dir(NAME))?;
-        let run = world.simulate(&mut seeded_for(args.seed, point_hash(&format!("timing/{sensor_name}/world")), 0))?;
-        let online = RangeModel {
-            model: match &world.sensor.model {
-                Either::Left(model) => Either::Left(
-                    mcl_sensors::BeamModelParams { backend: RaycastBackend::Online, ..*model.params() }
-                        .validate(&world.map)
-                        .context("laser model, on line")?,
-                ),
-                Either::Right(model) => Either::Right(
-                    mcl_sensors::SonarParams { backend: RaycastBackend::Online, ..*model.params() }
-                        .validate(&world.map)
-                        .context("sonar model, on line")?,
-                ),
-            },
-            geometry: world.sensor.geometry,
-        };
-        let motion = odometry_model(cfg.run.odometry_alphas)?;
-        let models = Models { motion: &motion, dual: &world.dual, uniform: &world.uniform, root: world.root };
-        let start = cfg.run.start;
-        let truth0 = run.truth[0];
-        let uniform = &world.uniform;
-        let init = move |f: &mut ParticleFilter| -> Result<()> {
-            match start {
-                StartKind::Uniform => f.init_from_proposal(uniform),
-                StartKind::Known => f.init_gaussian(truth0, 0.1, 3f64.to_radians())?,
-            }
-            Ok(())
-        };
-        for &m in &plan.particles {
-            let table = (SensorCase { sensor: sensor_name, raycast: "table" }, &world.sensor);
-            let on_line = (SensorCase { sensor: sensor_name, raycast: "online" }, &online);
-            let cases: Vec<_> =
-                if m <= ONLINE_MAX_PARTICLES || plan.updates.is_some() { vec![table, on_line] } else { vec![table] };
-            measured.extend(measure(
-                &models,
-                &cases,
-                &run.odometry,
-                &run.readings,
-                &init,
-                &plan,
-                &filter,
-                m,
-                &pools,
-                args.seed,
-            )?);
-        }
-    }
-
-    let rows: Vec<Row> = measured.iter().map(Measured::row).collect();
-    write_csv(&dir, &rows)?;
-    write_figures(&dir, &rows)?;
-    let load_end = load_average();
-    let summary = summary_markdown(&rows, &config, &load_end);
-    atomic_write(&dir.join("summary.md"), summary.as_bytes()).context("writing summary.md")?;
-    let points: Vec<String> = rows
-        .iter()
-        .map(|r| format!("{}/{}/{}/{}/{}t", r.algorithm.name(), r.case.sensor, r.case.raycast, r.particles, r.threads))
-        .collect();
-    #[derive(Serialize)]
-    struct ManifestConfig<'a> {
-        #[serde(flatten)]
-        config: &'a Config,
-        load_average_end: String,
-        reproducible: &'static str,
-    }
-    let manifest = ManifestConfig {
-        config: &config,
-        load_average_end: load_end,
         reproducible: "the filters' numbers are seeded; the times are measurements and differ run to run",
+    })
+}
+
+fn landmark_setup(landmark: &LandmarkConfig, seed: u64) -> Result<LandmarkSetup> {
+    let world = landmark.simulate(&mut seeded_for(seed, point_hash("timing/landmark/world"), 0))?;
+    let motion = odometry_model(landmark.odometry_alphas)?;
+    let landmarks = landmark.landmarks.iter().map(|l| Point2::new(l[0], l[1])).collect();
+    let mut p = BearingCameraParams::at_noise_level(landmarks, landmark.noise);
+    p.half_fov_deg = landmark.half_fov_deg;
+    p.max_range = landmark.max_range;
+    let camera = p.validate()?;
+    let dual = BearingDualSampler::new(camera.clone(), landmark.arena_rect());
+    let root = landmark.root();
+    let uniform = UniformBox::new(root)?;
+    Ok(LandmarkSetup { world, motion, camera, dual, uniform, root })
+}
+
+fn range_setup(cfg: &RangeScenarioConfig, cache: &std::path::Path, seed: u64) -> Result<RangeSetup> {
+    let name = match cfg.sensor {
+        RangeSensor::Laser => "laser",
+        RangeSensor::Sonar => "sonar",
     };
-    let updates = plan.max_updates();
-    finish_manifest(&dir, NAME, &manifest, args.seed, updates, points, &clock)?;
-    print_summary(&dir, NAME, &clock)
+    let world = super::common::range_world(cfg, cache)?;
+    let run = world.simulate(&mut seeded_for(seed, point_hash(&format!("timing/{name}/world")), 0))?;
+    let model = match &world.sensor.model {
+        Either::Left(model) => Either::Left(
+            mcl_sensors::BeamModelParams { backend: RaycastBackend::Online, ..*model.params() }
+                .validate(&world.map)
+                .context("laser model, on line")?,
+        ),
+        Either::Right(model) => Either::Right(
+            mcl_sensors::SonarParams { backend: RaycastBackend::Online, ..*model.params() }
+                .validate(&world.map)
+                .context("sonar model, on line")?,
+        ),
+    };
+    let online = RangeModel { model, geometry: world.sensor.geometry };
+    let motion = odometry_model(cfg.run.odometry_alphas)?;
+    Ok(RangeSetup { world, run, online, motion, start: cfg.run.start })
 }
 
 /// The models a scenario's filters share (the sensor varies by case).
@@ -395,78 +447,157 @@ struct Models<'a, M, D, U> {
     root: PoseBox,
 }
 
-/// Measures every (case, algorithm, thread count) at one m, interleaved: one update of each per round.
-#[allow(clippy::too_many_arguments)]
-fn measure<M, S, D, U>(
-    models: &Models<'_, M, D, U>,
-    cases: &[(SensorCase, &S)],
-    actions: &[M::Action],
-    readings: &[S::Reading],
-    init: &dyn Fn(&mut ParticleFilter) -> Result<()>,
-    plan: &Plan,
-    filter: &FilterParams,
-    m: usize,
-    pools: &[(usize, rayon::ThreadPool)],
-    seed: u64,
-) -> Result<Vec<Measured>>
-where
-    M: MotionDensity + BackwardMotion,
-    M::Action: Sync,
-    S: SensorModel,
-    S::Reading: Sync,
-    D: DualSampler<Reading = S::Reading>,
-    U: Proposal,
-{
-    let updates = plan.updates(m);
-    let steps = WARMUP + updates;
-    if actions.len() < steps || readings.len() < steps {
-        bail!("the simulated run has {} steps, {steps} are needed", readings.len());
-    }
-    struct Slot<'s, S> {
-        case: SensorCase,
-        sensor: &'s S,
-        algorithm: Algorithm,
-        pool: usize,
-        filter: ParticleFilter,
-        reports: Vec<StepReport>,
-    }
-    let mut slots = Vec::new();
-    for &(case, sensor) in cases {
-        for &algorithm in &plan.algorithms {
-            for (k, (threads, _)) in pools.iter().enumerate() {
-                let params = FilterParams { algorithm, particles: m, ..filter.clone() };
-                let key = format!("timing/{}/{}/{}/{m}/{threads}", case.sensor, case.raycast, algorithm.name());
-                let mut f = ParticleFilter::with_rng(params.validate()?, seeded_for(seed, point_hash(&key), 0));
-                init(&mut f)?;
-                slots.push(Slot { case, sensor, algorithm, pool: k, filter: f, reports: Vec::with_capacity(updates) });
-            }
-        }
-    }
-    eprintln!("{NAME}: m = {m}: {} configurations × {steps} updates", slots.len());
-    for t in 0..steps {
-        for s in &mut slots {
-            let ctx = StepContext::new(models.motion, s.sensor, models.uniform, models.root).with_dual(models.dual);
-            let filter = &mut s.filter;
-            let report = pools[s.pool].1.install(|| filter.step(&ctx, &actions[t], &readings[t]))?;
-            if t >= WARMUP {
-                s.reports.push(report);
-            }
-        }
-    }
-    Ok(slots
-        .into_iter()
-        .map(|s| Measured {
-            case: s.case,
-            algorithm: s.algorithm,
-            particles: m,
-            threads: pools[s.pool].0,
-            bytes_per_particle: s.filter.memory_bytes() as f64 / m as f64,
-            reports: s.reports,
-        })
-        .collect())
+/// One filter being measured.
+struct Slot<'s, S> {
+    case: SensorCase,
+    sensor: &'s S,
+    algorithm: Algorithm,
+    pool: usize,
+    filter: ParticleFilter,
+    reports: Vec<StepReport>,
 }
 
-fn write_csv(dir: &std::path::Path, rows: &[Row]) -> Result<()> {
+impl Timing {
+    fn updates(&self, m: usize) -> usize {
+        self.config
+            .fixed_updates
+            .unwrap_or_else(|| self.config.timed_updates.iter().find(|(k, _)| *k == m).map_or(1, |(_, n)| *n))
+    }
+
+    fn measure_range(&self, setup: &RangeSetup, sensor: Sensor, m: usize) -> Result<Vec<Measured>> {
+        let w = &setup.world;
+        let models = Models { motion: &setup.motion, dual: &w.dual, uniform: &w.uniform, root: w.root };
+        let truth0 = setup.run.truth[0];
+        let init = |f: &mut ParticleFilter| -> Result<()> {
+            match setup.start {
+                StartKind::Uniform => f.init_from_proposal(&w.uniform),
+                StartKind::Known => f.init_gaussian(truth0, 0.1, 3f64.to_radians())?,
+            }
+            Ok(())
+        };
+        let table = (SensorCase { sensor, raycast: Raycast::Table }, &w.sensor);
+        let on_line = (SensorCase { sensor, raycast: Raycast::Online }, &setup.online);
+        let cases: Vec<_> = if m <= ONLINE_MAX_PARTICLES || self.config.fixed_updates.is_some() {
+            vec![table, on_line]
+        } else {
+            vec![table]
+        };
+        let run = (setup.run.odometry.as_slice(), setup.run.readings.as_slice());
+        self.measure(&models, &cases, run, &init, m)
+    }
+
+    /// Measures every (case, algorithm, thread count) at one m, interleaved: one update of each per round.
+    fn measure<M, S, D, U>(
+        &self,
+        models: &Models<'_, M, D, U>,
+        cases: &[(SensorCase, &S)],
+        (actions, readings): (&[M::Action], &[S::Reading]),
+        init: &dyn Fn(&mut ParticleFilter) -> Result<()>,
+        m: usize,
+    ) -> Result<Vec<Measured>>
+    where
+        M: MotionDensity + BackwardMotion,
+        S: SensorModel,
+        D: DualSampler<Reading = S::Reading>,
+        U: Proposal,
+    {
+        let updates = self.updates(m);
+        let steps = WARMUP + updates;
+        if actions.len() < steps || readings.len() < steps {
+            bail!("the simulated run has {} steps, {steps} are needed", readings.len());
+        }
+        let mut slots = self.slots(cases, init, m, updates)?;
+        eprintln!("timing: m = {m}: {} configurations × {steps} updates", slots.len());
+        for t in 0..steps {
+            for s in &mut slots {
+                let ctx = StepContext::new(models.motion, s.sensor, models.uniform, models.root).with_dual(models.dual);
+                let filter = &mut s.filter;
+                let report = self.pools[s.pool].1.install(|| filter.step(&ctx, &actions[t], &readings[t]))?;
+                if t >= WARMUP {
+                    s.reports.push(report);
+                }
+            }
+        }
+        Ok(slots
+            .into_iter()
+            .map(|s| Measured {
+                case: s.case,
+                algorithm: s.algorithm,
+                particles: m,
+                threads: self.pools[s.pool].0,
+                bytes_per_particle: s.filter.memory_bytes() as f64 / m as f64,
+                reports: s.reports,
+            })
+            .collect())
+    }
+
+    /// The filters of every case, algorithm and thread count at m, seeded by their configuration and started.
+    fn slots<'s, S>(
+        &self,
+        cases: &[(SensorCase, &'s S)],
+        init: &dyn Fn(&mut ParticleFilter) -> Result<()>,
+        m: usize,
+        updates: usize,
+    ) -> Result<Vec<Slot<'s, S>>> {
+        let mut slots = Vec::new();
+        for &(case, sensor) in cases {
+            for &algorithm in &self.config.algorithms {
+                for (pool, (threads, _)) in self.pools.iter().enumerate() {
+                    let params = FilterParams { algorithm, particles: m, ..self.config.filter.clone() };
+                    let (s, r) = (case.sensor.name(), case.raycast.name());
+                    let key = format!("timing/{s}/{r}/{}/{m}/{threads}", algorithm.name());
+                    let mut filter =
+                        ParticleFilter::with_rng(params.validate()?, seeded_for(self.config.seed, point_hash(&key), 0));
+                    init(&mut filter)?;
+                    slots.push(Slot { case, sensor, algorithm, pool, filter, reports: Vec::with_capacity(updates) });
+                }
+            }
+        }
+        Ok(slots)
+    }
+
+    fn markdown(&self, rows: &[Row]) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "# timing: time per update against the number of samples (Figs. 21, 22)\n");
+        let _ = writeln!(
+            s,
+            "Median time of one update over the timed updates of each configuration ({} warm-up updates first); \
+             the configurations of one scenario and m were stepped in turn (interleaved). Load average (1, 5, 15 \
+             min) at the start: {}, at the end: {}. Times are measurements on this machine and are not reproducible \
+             bit for bit. The article (§6.4, a 500 MHz Pentium): MCL 8.56 ms and Mixture-MCL 10.2 ms per update at \
+             m = 1000 (1.19×), 29.7% of a Mixture-MCL update building the tree, 16.9× from precomputed ranges.\n",
+            self.config.warmup_updates,
+            self.config.load_average_start,
+            load_average()
+        );
+        let _ = writeln!(
+            s,
+            "| algorithm | sensor | ray casting | m | threads | update [µs] | tree share | predict [µs] | correct \
+             [µs] | ns per particle | bytes per particle |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
+        for r in rows {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {:.1} | {:.1}% | {:.1} | {:.1} | {:.0} | {:.1} |",
+                r.algorithm.name(),
+                r.case.sensor.name(),
+                r.case.raycast.name(),
+                r.particles,
+                r.threads,
+                r.update_us_median,
+                100.0 * r.tree_build_share,
+                r.predict_us,
+                r.correct_us,
+                1e3 * r.update_us_median / r.particles as f64,
+                r.bytes_per_particle
+            );
+        }
+        s
+    }
+}
+
+fn csv(rows: &[Row]) -> Csv {
     let mut csv = Csv::new(&[
         "algorithm",
         "sensor",
@@ -487,8 +618,8 @@ fn write_csv(dir: &std::path::Path, rows: &[Row]) -> Result<()> {
     for r in rows {
         csv.row(&[
             r.algorithm.name().to_string(),
-            r.case.sensor.to_string(),
-            r.case.raycast.to_string(),
+            r.case.sensor.name().to_string(),
+            r.case.raycast.name().to_string(),
             r.particles.to_string(),
             r.threads.to_string(),
             r.updates.to_string(),
@@ -503,204 +634,137 @@ fn write_csv(dir: &std::path::Path, rows: &[Row]) -> Result<()> {
             fmt(r.bytes_per_particle, 1),
         ]);
     }
-    csv.write(&dir.join(format!("{NAME}.csv")))
+    csv
 }
 
-fn find<'a>(rows: &'a [Row], alg: Algorithm, sensor: &str, raycast: &str, m: usize, threads: usize) -> Option<&'a Row> {
-    rows.iter().find(|r| {
-        r.algorithm == alg
-            && r.case.sensor == sensor
-            && r.case.raycast == raycast
-            && r.particles == m
-            && r.threads == threads
-    })
+fn find(rows: &[Row], alg: Algorithm, case: SensorCase, m: usize, threads: usize) -> Option<&Row> {
+    rows.iter().find(|r| r.algorithm == alg && r.case == case && r.particles == m && r.threads == threads)
 }
 
-fn alg_label(a: Algorithm) -> &'static str {
-    match a {
-        Algorithm::Mcl => "MCL",
-        Algorithm::Mixture => "Mixture-MCL",
-        other => other.name(),
-    }
-}
-
-fn distinct_cases(rows: &[Row]) -> Vec<SensorCase> {
-    let mut cases: Vec<SensorCase> = Vec::new();
+/// The distinct values of `key` over the rows, in order of appearance.
+fn distinct<T: PartialEq>(rows: &[Row], key: impl Fn(&Row) -> T) -> Vec<T> {
+    let mut out: Vec<T> = Vec::new();
     for r in rows {
-        if !cases.contains(&r.case) {
-            cases.push(r.case);
+        let k = key(r);
+        if !out.contains(&k) {
+            out.push(k);
         }
     }
-    cases
+    out
 }
 
-fn distinct_algorithms(rows: &[Row]) -> Vec<Algorithm> {
-    let mut algs: Vec<Algorithm> = Vec::new();
-    for r in rows {
-        if !algs.contains(&r.algorithm) {
-            algs.push(r.algorithm);
-        }
-    }
-    algs
-}
-
-fn write_figures(dir: &std::path::Path, rows: &[Row]) -> Result<()> {
-    let one = |r: &&Row| r.threads == 1;
-    let series = |case: SensorCase, alg: Algorithm, value: &dyn Fn(&Row) -> f64, dashed: bool, name: String| Series {
+/// A series over m of one case and algorithm on one thread.
+fn series(
+    rows: &[Row],
+    case: SensorCase,
+    alg: Algorithm,
+    value: &dyn Fn(&Row) -> f64,
+    dashed: bool,
+    name: String,
+) -> Series {
+    Series {
         name,
         points: rows
             .iter()
-            .filter(one)
-            .filter(|r| r.case == case && r.algorithm == alg)
+            .filter(|r| r.threads == 1 && r.case == case && r.algorithm == alg)
             .map(|r| (r.particles as f64, value(r), 0.0))
             .filter(|p| p.1.is_finite() && p.1 > 0.0)
             .collect(),
         thick: alg == Algorithm::Mixture,
         dashed,
-    };
-    // Fig. 21(a): time per update against m, MCL and Mixture-MCL, landmark scenario and laser with the table.
+    }
+}
+
+fn chart(title: &str, y_label: &str, series: Vec<Series>, log_y: bool) -> Option<LineChart> {
+    let series: Vec<Series> = series.into_iter().filter(|s| !s.points.is_empty()).take(8).collect();
+    (!series.is_empty()).then(|| LineChart {
+        title: title.into(),
+        x_label: "number of samples m".into(),
+        y_label: y_label.into(),
+        series,
+        log_x: true,
+        log_y,
+        marker_x: None,
+    })
+}
+
+fn figures(rows: &[Row], out: &mut Report) -> Result<()> {
+    let cases = distinct(rows, |r| r.case);
+    let algorithms = distinct(rows, |r| r.algorithm);
+    // Fig. 21(a): time per update against m, MCL and Mixture-MCL, landmark scenario and the range sensors with the
+    // table.
     let mut s = Vec::new();
-    for case in distinct_cases(rows).into_iter().filter(|c| c.raycast != "online") {
-        for alg in distinct_algorithms(rows) {
-            s.push(series(
-                case,
-                alg,
-                &|r| r.update_us_median / 1e3,
-                alg == Algorithm::Mcl,
-                format!("{}, {}", alg_label(alg), case.label()),
-            ));
+    for &case in cases.iter().filter(|c| c.raycast != Raycast::Online) {
+        for &alg in &algorithms {
+            let name = format!("{}, {}", algorithm_label(alg), case.label());
+            s.push(series(rows, case, alg, &|r| r.update_us_median / 1e3, alg == Algorithm::Mcl, name));
         }
     }
-    let chart = LineChart {
-        title: "Fig. 21(a): time per update (1 thread)".into(),
-        x_label: "number of samples m".into(),
-        y_label: "time per update [ms]".into(),
-        series: s.into_iter().filter(|s| !s.points.is_empty()).take(8).collect(),
-        log_x: true,
-        log_y: true,
-        marker_x: None,
-    };
-    chart.save_png(&dir.join(format!("{NAME}.png")), 900, 600)?;
-    chart.save_svg(&dir.join(format!("{NAME}.svg")), 900, 600)?;
-
+    if let Some(c) = chart("Fig. 21(a): time per update (1 thread)", "time per update [ms]", s, true) {
+        out.figure(None, &c, (900, 600))?;
+    }
     // Fig. 21(b): share of the Mixture-MCL update spent building the belief tree.
-    let s: Vec<Series> = distinct_cases(rows)
-        .into_iter()
-        .map(|case| series(case, Algorithm::Mixture, &|r| 100.0 * r.tree_build_share, false, case.label()))
-        .filter(|s| !s.points.is_empty())
-        .take(8)
+    let s = cases
+        .iter()
+        .map(|&case| series(rows, case, Algorithm::Mixture, &|r| 100.0 * r.tree_build_share, false, case.label()))
         .collect();
-    if !s.is_empty() {
-        let chart = LineChart {
-            title: "Fig. 21(b): Mixture-MCL, share of time building the belief tree (1 thread)".into(),
-            x_label: "number of samples m".into(),
-            y_label: "tree building [% of the update]".into(),
-            series: s,
-            log_x: true,
-            log_y: false,
-            marker_x: None,
-        };
-        chart.save_png(&dir.join("fig21b.png"), 900, 600)?;
+    let title = "Fig. 21(b): Mixture-MCL, share of time building the belief tree (1 thread)";
+    if let Some(c) = chart(title, "tree building [% of the update]", s, false) {
+        out.png("fig21b", &c, (900, 600))?;
     }
-
     // Fig. 22: MCL's prediction and correction against m, laser and sonar, on line and with the table.
-    let mut s = Vec::new();
-    let range_cases: Vec<SensorCase> =
-        distinct_cases(rows).into_iter().filter(|c| c.sensor == "laser" || c.sensor == "sonar").collect();
-    for &case in &range_cases {
-        s.push(series(
-            case,
-            Algorithm::Mcl,
-            &|r| r.correct_us / 1e3,
-            case.raycast == "online",
-            format!("correction, {}", case.label()),
-        ));
-    }
+    let range_cases: Vec<SensorCase> = cases.iter().copied().filter(|c| c.sensor != Sensor::Bearing).collect();
+    let mut s: Vec<Series> = range_cases
+        .iter()
+        .map(|&case| {
+            let name = format!("correction, {}", case.label());
+            series(rows, case, Algorithm::Mcl, &|r| r.correct_us / 1e3, case.raycast == Raycast::Online, name)
+        })
+        .collect();
     if let Some(&case) = range_cases.first() {
-        s.push(series(case, Algorithm::Mcl, &|r| r.predict_us / 1e3, false, "prediction (odometry)".to_string()));
+        s.push(series(rows, case, Algorithm::Mcl, &|r| r.predict_us / 1e3, false, "prediction (odometry)".into()));
     }
-    let s: Vec<Series> = s.into_iter().filter(|s| !s.points.is_empty()).take(8).collect();
-    if !s.is_empty() {
-        let chart = LineChart {
-            title: "Fig. 22: MCL, prediction and correction (1 thread)".into(),
-            x_label: "number of samples m".into(),
-            y_label: "time per update [ms]".into(),
-            series: s,
-            log_x: true,
-            log_y: true,
-            marker_x: None,
-        };
-        chart.save_png(&dir.join("fig22.png"), 900, 600)?;
+    if let Some(c) = chart("Fig. 22: MCL, prediction and correction (1 thread)", "time per update [ms]", s, true) {
+        out.png("fig22", &c, (900, 600))?;
     }
     Ok(())
 }
 
-fn summary_markdown(rows: &[Row], config: &Config, load_end: &str) -> String {
-    let mut s = String::new();
-    let _ = writeln!(s, "# timing: time per update against the number of samples (Figs. 21, 22)\n");
-    let _ = writeln!(
-        s,
-        "Median time of one update over the timed updates of each configuration ({} warm-up updates first); the \
-         configurations of one scenario and m were stepped in turn (interleaved). Load average (1, 5, 15 min) at \
-         the start: {}, at the end: {}. Times are measurements on this machine and are not reproducible bit for \
-         bit. The article (§6.4, a 500 MHz Pentium): MCL 8.56 ms and Mixture-MCL 10.2 ms per update at m = 1000 \
-         (1.19×), 29.7% of a Mixture-MCL update building the tree, 16.9× from precomputed ranges.\n",
-        config.warmup_updates, config.load_average_start, load_end
-    );
-    let _ = writeln!(
-        s,
-        "| algorithm | sensor | ray casting | m | threads | update [µs] | tree share | predict [µs] | correct [µs] | \
-         ns per particle | bytes per particle |"
-    );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
-    for r in rows {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {} | {:.1} | {:.1}% | {:.1} | {:.1} | {:.0} | {:.1} |",
-            r.algorithm.name(),
-            r.case.sensor,
-            r.case.raycast,
-            r.particles,
-            r.threads,
-            r.update_us_median,
-            100.0 * r.tree_build_share,
-            r.predict_us,
-            r.correct_us,
-            1e3 * r.update_us_median / r.particles as f64,
-            r.bytes_per_particle
-        );
-    }
+/// The performance targets: Mixture-MCL's overhead and tree share, the range table's speed-up, linearity in m,
+/// parallel speed-up and memory per particle.
+fn checks(rows: &[Row]) -> Vec<Check> {
     let mut checks = Vec::new();
-    for case in distinct_cases(rows).into_iter().filter(|c| c.raycast != "online") {
-        if let (Some(mcl), Some(mix)) = (
-            find(rows, Algorithm::Mcl, case.sensor, case.raycast, 1000, 1),
-            find(rows, Algorithm::Mixture, case.sensor, case.raycast, 1000, 1),
-        ) {
-            let ratio = mix.update_us_median / mcl.update_us_median;
-            checks.push(Check {
-                what: format!("{}: Mixture-MCL at most 1.1× MCL per update at m = 1000 (article 1.19×)", case.label()),
-                holds: ratio <= 1.1,
-                detail: format!("{:.1} vs {:.1} µs, {ratio:.2}×", mix.update_us_median, mcl.update_us_median),
-            });
-            checks.push(Check {
-                what: format!(
-                    "{}: building the tree at most 15% of a Mixture-MCL update at m = 1000 (article 29.7%)",
-                    case.label()
-                ),
-                holds: mix.tree_build_share <= 0.15,
-                detail: format!("{:.1}%", 100.0 * mix.tree_build_share),
-            });
-        }
+    let cases = distinct(rows, |r| r.case);
+    for &case in cases.iter().filter(|c| c.raycast != Raycast::Online) {
+        let (Some(mcl), Some(mix)) =
+            (find(rows, Algorithm::Mcl, case, 1000, 1), find(rows, Algorithm::Mixture, case, 1000, 1))
+        else {
+            continue;
+        };
+        let ratio = mix.update_us_median / mcl.update_us_median;
+        checks.push(Check {
+            what: format!("{}: Mixture-MCL at most 1.1× MCL per update at m = 1000 (article 1.19×)", case.label()),
+            holds: ratio <= 1.1,
+            detail: format!("{:.1} vs {:.1} µs, {ratio:.2}×", mix.update_us_median, mcl.update_us_median),
+        });
+        checks.push(Check {
+            what: format!(
+                "{}: building the tree at most 15% of a Mixture-MCL update at m = 1000 (article 29.7%)",
+                case.label()
+            ),
+            holds: mix.tree_build_share <= 0.15,
+            detail: format!("{:.1}%", 100.0 * mix.tree_build_share),
+        });
     }
-    for sensor in ["laser", "sonar"] {
-        if let (Some(on), Some(tab)) = (
-            find(rows, Algorithm::Mcl, sensor, "online", 1000, 1),
-            find(rows, Algorithm::Mcl, sensor, "table", 1000, 1),
-        ) {
+    for sensor in [Sensor::Laser, Sensor::Sonar] {
+        let on = find(rows, Algorithm::Mcl, SensorCase { sensor, raycast: Raycast::Online }, 1000, 1);
+        let tab = find(rows, Algorithm::Mcl, SensorCase { sensor, raycast: Raycast::Table }, 1000, 1);
+        if let (Some(on), Some(tab)) = (on, tab) {
             let ratio = on.correct_us / tab.correct_us;
             checks.push(Check {
                 what: format!(
-                    "{sensor}: the range table at least 16.9× faster than on-line casting (correction, MCL, m = 1000)"
+                    "{}: the range table at least 16.9× faster than on-line casting (correction, MCL, m = 1000)",
+                    sensor.name()
                 ),
                 holds: ratio >= 16.9,
                 detail: format!(
@@ -712,47 +776,9 @@ fn summary_markdown(rows: &[Row], config: &Config, load_end: &str) -> String {
             });
         }
     }
-    for case in distinct_cases(rows) {
-        for alg in distinct_algorithms(rows) {
-            if let (Some(a), Some(b)) = (
-                find(rows, alg, case.sensor, case.raycast, 10_000, 1),
-                find(rows, alg, case.sensor, case.raycast, 1_000_000, 1),
-            ) {
-                // Over the same updates of the run: the cost per particle changes as a global localisation
-                // converges, and 10⁶ times fewer updates than 10⁴.
-                let k = b.totals.len().min(a.totals.len());
-                let a_same = median(a.totals[..k].to_vec());
-                let ratio = b.update_us_median / (100.0 * a_same);
-                checks.push(Check {
-                    what: format!(
-                        "{}, {}: time linear in m (10⁶ at most 1.2× of 100 × 10⁴, over the same {k} updates)",
-                        alg_label(alg),
-                        case.label()
-                    ),
-                    holds: ratio <= 1.2,
-                    detail: format!(
-                        "{:.0} ms vs 100 × {:.2} ms, {ratio:.2}× (10⁴ over all its updates: {:.2} ms)",
-                        b.update_us_median / 1e3,
-                        a_same / 1e3,
-                        a.update_us_median / 1e3
-                    ),
-                });
-            }
-            let speedups: Vec<(usize, f64)> = rows
-                .iter()
-                .filter(|r| r.case == case && r.algorithm == alg && r.threads == 2 && r.particles >= 10_000)
-                .filter_map(|r2| {
-                    find(rows, alg, case.sensor, case.raycast, r2.particles, 1)
-                        .map(|r1| (r2.particles, r1.update_us_median / r2.update_us_median))
-                })
-                .collect();
-            if !speedups.is_empty() {
-                checks.push(Check {
-                    what: format!("{}, {}: at least 1.8× faster on 2 threads at m ≥ 10⁴", alg_label(alg), case.label()),
-                    holds: speedups.iter().all(|&(_, v)| v >= 1.8),
-                    detail: speedups.iter().map(|(m, v)| format!("m = {m}: {v:.2}×")).collect::<Vec<_>>().join(", "),
-                });
-            }
+    for &case in &cases {
+        for alg in distinct(rows, |r| r.algorithm) {
+            checks.extend(scaling_checks(rows, case, alg));
         }
     }
     let worst = rows
@@ -767,37 +793,84 @@ fn summary_markdown(rows: &[Row], config: &Config, load_end: &str) -> String {
                 "largest {:.1} B ({} {} {}, m = {})",
                 w.bytes_per_particle,
                 w.algorithm.name(),
-                w.case.sensor,
-                w.case.raycast,
+                w.case.sensor.name(),
+                w.case.raycast.name(),
                 w.particles
             ),
         });
     }
-    if !checks.is_empty() {
-        let _ = writeln!(s, "\n## SPEC §7 targets, checked on these measurements\n");
-        s.push_str(&checks_markdown(&checks));
+    checks
+}
+
+/// Linearity in m (10⁶ against 10⁴ over the same updates) and the speed-up on 2 threads at m ≥ 10⁴.
+fn scaling_checks(rows: &[Row], case: SensorCase, alg: Algorithm) -> Vec<Check> {
+    let mut checks = Vec::new();
+    if let (Some(a), Some(b)) = (find(rows, alg, case, 10_000, 1), find(rows, alg, case, 1_000_000, 1)) {
+        // Over the same updates of the run: the cost per particle changes as a global localisation converges, and
+        // 10⁶ times fewer updates than 10⁴.
+        let k = b.totals.len().min(a.totals.len());
+        let a_same = median(&a.totals[..k]);
+        let ratio = b.update_us_median / (100.0 * a_same);
+        checks.push(Check {
+            what: format!(
+                "{}, {}: time linear in m (10⁶ at most 1.2× of 100 × 10⁴, over the same {k} updates)",
+                algorithm_label(alg),
+                case.label()
+            ),
+            holds: ratio <= 1.2,
+            detail: format!(
+                "{:.0} ms vs 100 × {:.2} ms, {ratio:.2}× (10⁴ over all its updates: {:.2} ms)",
+                b.update_us_median / 1e3,
+                a_same / 1e3,
+                a.update_us_median / 1e3
+            ),
+        });
     }
-    s
+    let speedups: Vec<(usize, f64)> = rows
+        .iter()
+        .filter(|r| r.case == case && r.algorithm == alg && r.threads == 2 && r.particles >= 10_000)
+        .filter_map(|r2| {
+            find(rows, alg, case, r2.particles, 1).map(|r1| (r2.particles, r1.update_us_median / r2.update_us_median))
+        })
+        .collect();
+    if !speedups.is_empty() {
+        checks.push(Check {
+            what: format!("{}, {}: at least 1.8× faster on 2 threads at m ≥ 10⁴", algorithm_label(alg), case.label()),
+            holds: speedups.iter().all(|&(_, v)| v >= 1.8),
+            detail: speedups.iter().map(|(m, v)| format!("m = {m}: {v:.2}×")).collect::<Vec<_>>().join(", "),
+        });
+    }
+    checks
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::runner::Shard;
 
     #[test]
-    fn shards_are_refused_and_plans_follow_the_flags() {
-        let args = ExperimentArgs { quick: true, shard: Some(Shard { index: 0, count: 2 }), ..Default::default() };
-        let err = run(&args).unwrap_err().to_string();
+    fn shards_are_refused_before_any_work() {
+        let args = ExperimentArgs {
+            quick: true,
+            shard: Some(crate::runner::Shard { index: 0, count: 2 }),
+            out: Some(std::env::temp_dir().join(format!("mcl-timing-shard-{}", std::process::id()))),
+            ..Default::default()
+        };
+        let err = super::super::harness::run::<Timing>(&args).unwrap_err().to_string();
         assert!(err.contains("--shard"), "{err}");
-        let plan = Plan::from_args(&ExperimentArgs { quick: true, ..Default::default() });
-        assert_eq!(plan.particles, QUICK_PARTICLES);
-        assert_eq!(plan.threads, vec![1, 2]);
-        assert!(plan.max_updates() >= plan.updates(10_000));
-        let plan = Plan::from_args(&ExperimentArgs { threads: Some(1), runs: Some(3), ..Default::default() });
-        assert_eq!(plan.threads, vec![1]);
-        assert_eq!(plan.updates(1_000_000), 3);
-        assert_eq!(Plan::from_args(&ExperimentArgs::default()).particles, DEFAULT_PARTICLES);
+    }
+
+    #[test]
+    fn plans_follow_the_flags() {
+        let config = plan_config(&ExperimentArgs { quick: true, ..Default::default() }).unwrap();
+        assert_eq!(config.particles, QUICK_PARTICLES);
+        assert_eq!(config.threads, vec![1, 2]);
+        let steps = config.landmark.steps;
+        assert!(steps >= WARMUP + timed_updates(10_000, true));
+        let config = plan_config(&ExperimentArgs { threads: Some(1), runs: Some(3), ..Default::default() }).unwrap();
+        assert_eq!(config.threads, vec![1]);
+        assert_eq!(config.fixed_updates, Some(3));
+        assert_eq!(config.landmark.steps, WARMUP + 3);
+        assert_eq!(plan_config(&ExperimentArgs::default()).unwrap().particles, DEFAULT_PARTICLES);
     }
 
     #[test]
@@ -810,7 +883,7 @@ mod tests {
             r
         };
         let m = Measured {
-            case: SensorCase { sensor: "laser", raycast: "table" },
+            case: SensorCase { sensor: Sensor::Laser, raycast: Raycast::Table },
             algorithm: Algorithm::Mixture,
             particles: 10,
             threads: 1,
@@ -822,5 +895,8 @@ mod tests {
         assert_eq!(row.predict_us, 5.0);
         assert!((row.tree_build_share - 10.0 / 60.0).abs() < 1e-12);
         assert!((row.update_us_mean - 20.0).abs() < 1e-12);
+        // The row survives the journal.
+        let back: Row = serde_json::from_value(serde_json::to_value(&row).unwrap()).unwrap();
+        assert_eq!((back.algorithm, back.case, back.totals), (row.algorithm, row.case, row.totals));
     }
 }
