@@ -42,6 +42,9 @@ fn main() -> ExitCode {
         }
     };
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
+    eprintln!(
+        "xtask: building the mcl program (release; the first build compiles every dependency and takes a few minutes)"
+    );
     let status = Command::new(cargo)
         .args(["run", "--release", "--quiet", "--package", "mcl-sim", "--bin", "mcl", "--"])
         .args(&mcl_args)

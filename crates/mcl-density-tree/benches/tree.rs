@@ -1,5 +1,5 @@
 //! Belief-tree benchmark: rebuild from m weighted particles (copying, and in place on the caller's arrays as the
-//! filter does), then 1000 density queries and 1000 samples, at m = 10³, 10⁴, 10⁵ (SPEC §7: building at most 15% of a Mixture-MCL update).
+//! filter does), then 1000 density queries and 1000 samples, at m = 10³, 10⁴, 10⁵ (the target: building at most 15% of a Mixture-MCL update).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use mcl_density_tree::{BeliefTree, BeliefTreeConfig, PoseBox, sample_in_box};

@@ -416,7 +416,7 @@ pub(crate) fn uniform_sample<R: Rng + ?Sized>(root: &PoseBox, support: Option<&F
             let t = root.min[2] + rng.random::<f64>() * (root.max[2] - root.min[2]);
             [x, y, t]
         }
-        None => sample_in_box(&root, rng),
+        None => sample_in_box(root, rng),
     }
 }
 

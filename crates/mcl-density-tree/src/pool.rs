@@ -1,4 +1,4 @@
-//! Nearest-neighbour pools: an alternative to the fixed feature grid of [`crate::learned`] (SPEC §3.4).
+//! Nearest-neighbour pools: an alternative to the fixed feature grid of [`crate::learned`].
 //!
 //! A grid cell pools the training tuples whose features fall in a box fixed in advance; near a cell's faces that
 //! box is lopsided, and with many features most cells are empty. A pool instead takes, for each query, the `K`

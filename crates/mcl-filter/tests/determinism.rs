@@ -1,5 +1,5 @@
 //! The same seed gives bit-identical particle sets and reports with 1 and 2 rayon threads, for every algorithm and
-//! resampling scheme (SPEC §3.3: random streams per chunk of particles, never per thread; reductions in chunk
+//! resampling scheme (random streams per chunk of particles, never per thread; reductions in chunk
 //! order).
 
 mod common;

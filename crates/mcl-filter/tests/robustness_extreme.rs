@@ -1,4 +1,4 @@
-//! Extreme parameters and hostile readings (SPEC §8) on the toy system, for every algorithm: parameters at the edges
+//! Extreme parameters and hostile readings on the toy system, for every algorithm: parameters at the edges
 //! of their ranges validate and run without a panic or a NaN (weights stay normalised, the set keeps its size
 //! bounds), parameters past the edges are refused naming the field, and a robot outside the arena, readings no
 //! particle explains (far away, ±∞, NaN) and a kidnapping are survived and recovered from where the algorithm can.

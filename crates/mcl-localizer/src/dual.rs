@@ -2,7 +2,7 @@
 //! fingerprints of the map and of the training configuration, loading (a file made for another map or sensor is
 //! refused) and a cache that retrains only when the configuration changed.
 //!
-//! Training follows the article's first scheme (§5, SPEC §3.4): poses uniform over the map's free space × headings,
+//! Training follows the article's first scheme (§5): poses uniform over the map's free space × headings,
 //! a scan simulated at each from the laser **beam model** (ray casting plus the four-part mixture, whatever model
 //! the filter weights with, since the beam model is the one that describes how a laser produces readings), the
 //! features of each scan, and a sampler over `⟨f(o), x⟩`. Real scans are queried with the same number of beams

@@ -43,7 +43,7 @@ pub enum LaserModelType {
     Beam,
 }
 
-/// The feature map of the learned dual sampler (SPEC §3.4).
+/// The feature map of the learned dual sampler.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DualFeatures {
@@ -56,7 +56,7 @@ pub enum DualFeatures {
     Rich,
 }
 
-/// The learned sampler structure (SPEC §3.4).
+/// The learned sampler structure.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DualSamplerKind {
@@ -82,7 +82,7 @@ pub enum EstimateKind {
 /// Units: metres, radians, seconds, except keys ending in `_deg`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct LocalizationParams {
-    /// The filter (SPEC §5 names). Default `mcl`, or `augmented` when both recovery alphas are positive.
+    /// The filter (the names of `mcl localize --help`). Default `mcl`, or `augmented` when both recovery alphas are positive.
     pub algorithm: Option<Algorithm>,
     /// Particles of every algorithm but `kld`. Default 1000.
     pub particles: usize,

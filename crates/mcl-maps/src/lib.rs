@@ -50,7 +50,7 @@ pub use yaml::UnknownFields;
 use mcl_geometry::{Occupancy, OccupancyGrid};
 
 /// Checks that a map can serve for localisation: it must have at least one free cell, since particles are spread
-/// over the free space (global localisation and the Dirichlet prior of the belief trees both need it, SPEC §8).
+/// over the free space (global localisation and the Dirichlet prior of the belief trees both need it).
 /// The error has no file name; attribute it with [`MapError::in_file`].
 pub fn require_free_space(grid: &OccupancyGrid) -> Result<(), MapError> {
     if grid.free_count() > 0 {

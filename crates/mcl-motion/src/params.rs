@@ -27,7 +27,7 @@ pub enum Drive {
     Omni,
 }
 
-/// Noise parameters of the odometry motion model (SPEC §3.1; Probabilistic Robotics table 5.6; nav2_amcl).
+/// Noise parameters of the odometry motion model (Probabilistic Robotics table 5.6; nav2_amcl).
 ///
 /// The `alphaN` are coefficients of *variances*, with nav2_amcl's meaning and defaults. For the differential drive,
 /// with `r̃ = min(|r|, π − |r|)` for a rotation `r` (see [`crate::DifferentialMotion`]):
@@ -144,7 +144,7 @@ impl OdometryParams {
     }
 }
 
-/// The odometry motion model `p(x′ | x, a)` with validated parameters (SPEC §3.1; the article's §2.2;
+/// The odometry motion model `p(x′ | x, a)` with validated parameters (the article's §2.2;
 /// Probabilistic Robotics §5.4). It implements [`mcl_filter::MotionModel`] for the action [`crate::Odometry`].
 ///
 /// Invariant: the parameters passed [`OdometryParams::validate`], so every noise standard deviation is finite and

@@ -1,4 +1,4 @@
-//! The ceiling scenario of SPEC §4 (the article's §2.7, §6.3, Figs. 8, 19, 20): a robot under a ceiling mosaic
+//! The ceiling scenario (the article's §2.7, §6.3, Figs. 8, 19, 20): a robot under a ceiling mosaic
 //! (the built-in museum hall and its ceiling, or a map and mosaic of your own), seeing only the brightness of the
 //! centre of an upward camera image, with occasional occluded images (a hand over the lens), and an injected
 //! odometry jump that kidnaps it (the unexplained odometry error of §6.3). The dual sampler is exact: it draws

@@ -1,5 +1,5 @@
-//! The landmark scenario: the article's object-localisation simulation (§2.5, Figs. 4, 5, 10–16) as SPEC §4
-//! reconstructs it.
+//! The landmark scenario: the article's object-localisation simulation (§2.5, Figs. 4, 5, 10–16) as this project
+//! reconstructs it (the reconstruction and its reasons are in docs/experiments.md).
 //!
 //! A 10 m × 10 m arena with three landmarks of known identity at (2, 8), (8, 8.5) and (5, 1.5). The robot drives a
 //! circle of radius 2.5 m centred at (5, 5), 0.25 m per step, counter-clockwise, starting at a uniformly random
@@ -21,7 +21,7 @@ use rand::RngExt;
 use serde::Serialize;
 use std::f64::consts::TAU;
 
-/// Every parameter of the landmark scenario (SPEC §4 defaults).
+/// Every parameter of the landmark scenario (the defaults are the reconstruction of docs/experiments.md).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct LandmarkConfig {
     /// Arena `[x0, y0, x1, y1]` in metres.

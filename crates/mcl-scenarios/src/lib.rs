@@ -35,3 +35,8 @@ pub mod robot;
 pub mod route_plan;
 
 pub use error::{Context, Result, ScenarioError};
+
+/// The README's example, compiled and run as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

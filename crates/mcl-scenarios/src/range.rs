@@ -29,7 +29,7 @@ pub enum RangeSensor {
     Sonar,
 }
 
-/// Which features the learned dual sampler is trained on (SPEC §3.4).
+/// Which features the learned dual sampler is trained on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum FeatureChoice {
@@ -83,7 +83,7 @@ pub struct RangeScenarioConfig {
 }
 
 impl RangeScenarioConfig {
-    /// The defaults of SPEC §4 for a sensor, on the built-in office.
+    /// The defaults of the scenario (docs/experiments.md) for a sensor, on the built-in office.
     pub fn new(sensor: RangeSensor, noise: f64) -> Self {
         Self {
             sensor,
@@ -253,7 +253,7 @@ fn learned_dual(
     };
     let mut ignored = None;
     if path.exists() {
-        match RangeDual::load_from_path(&path, features.clone(), sensor_fp, map) {
+        match RangeDual::load_from_path(&path, *features, sensor_fp, map) {
             Ok(d) => {
                 let r = report(&d, true, None, 0.0);
                 return Ok((d, r));
@@ -273,7 +273,7 @@ fn learned_dual(
         builder.build()
     })()
     .context("building the learned dual sampler")?;
-    let dual = RangeDual::new(features.clone(), sampler, sensor_fp).context("learned dual sampler")?;
+    let dual = RangeDual::new(*features, sampler, sensor_fp).context("learned dual sampler")?;
     std::fs::create_dir_all(cache_dir).with_context(|| format!("creating {}", cache_dir.display()))?;
     let mut bytes = Vec::new();
     dual.save(&mut bytes, map).context("encoding the learned dual sampler")?;

@@ -1,4 +1,4 @@
-//! Laser model benchmarks (SPEC §7), single thread:
+//! Laser model benchmarks (the targets are in docs/performance.md), single thread:
 //!
 //! - `beam_office/…` and `beam_csail/…`: the beam model with 60 beams over m = 1000 poses, expected ranges cast on
 //!   line or read from a 360-bin range table (the article's 16.9× speed-up, §6.4), in the built-in office with a

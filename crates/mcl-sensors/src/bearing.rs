@@ -1,4 +1,4 @@
-//! The bearing camera of the article's simulations (§2.5, Figs. 4, 5, 10–16), as reconstructed in SPEC §4.
+//! The bearing camera of the article's simulations (§2.5, Figs. 4, 5, 10–16), as reconstructed in docs/experiments.md.
 //!
 //! A camera with a narrow field of view (half-angle `half_fov`, range `max_range`) looks for landmarks of known
 //! identity. For each landmark `j` and robot pose `x`, let `β_j(x)` be the landmark's bearing in the robot frame and
@@ -16,7 +16,7 @@
 //!                 { (1 − d_j) · (1 − p_false)                              if landmark j reported nothing
 //! ```
 //!
-//! with `U(b) = 1 / (2 · half_fov)` inside the field of view and 0 outside. At noise level `p` (SPEC §4):
+//! with `U(b) = 1 / (2 · half_fov)` inside the field of view and 0 outside. At noise level `p`:
 //! `p_detect = 1 − p`, `p_false = p`, `σ = p · 50°`.
 //!
 //! The dual sampler ([`BearingDualSampler`]) draws from the detection term of one reported landmark, normalised over
@@ -139,20 +139,20 @@ pub enum BearingParamsError {
 pub struct BearingCameraParams {
     /// Landmark positions in the world frame, in metres; the index is the landmark's identity.
     pub landmarks: Vec<Point2>,
-    /// Half-angle of the field of view, degrees (SPEC §4: 30).
+    /// Half-angle of the field of view, degrees (the landmark scenario: 30).
     pub half_fov_deg: f64,
-    /// Detection range, metres (SPEC §4: 8).
+    /// Detection range, metres (the landmark scenario: 8).
     pub max_range: f64,
-    /// Probability that a landmark in view is detected (SPEC §4: 1 − p).
+    /// Probability that a landmark in view is detected (at noise level p: 1 − p).
     pub p_detect: f64,
-    /// Probability that an undetected landmark produces a phantom bearing (SPEC §4: p).
+    /// Probability that an undetected landmark produces a phantom bearing (at noise level p: p).
     pub p_false: f64,
-    /// Standard deviation of the bearing noise, degrees (SPEC §4: p · 50).
+    /// Standard deviation of the bearing noise, degrees (at noise level p: p · 50).
     pub sigma_deg: f64,
 }
 
 impl BearingCameraParams {
-    /// The camera of SPEC §4 at noise level `p` (a fraction, 0.01 = 1%): `p_detect = 1 − p`, `p_false = p`,
+    /// The camera at noise level `p` (a fraction, 0.01 = 1%): `p_detect = 1 − p`, `p_false = p`,
     /// `σ = p · 50°`, ±30° field of view, 8 m range.
     pub fn at_noise_level(landmarks: Vec<Point2>, p: f64) -> Self {
         Self { landmarks, half_fov_deg: 30.0, max_range: 8.0, p_detect: 1.0 - p, p_false: p, sigma_deg: p * 50.0 }
@@ -484,7 +484,7 @@ impl DualSampler for BearingDualSampler {
                 (fov_mass > 1e-12).then_some(Detection { landmark, bearing: b, fov_mass })
             })
             .collect();
-        // With no usable detection the proposal is uniform over the arena (SPEC §4).
+        // With no usable detection the proposal is uniform over the arena.
         Some(PreparedDual { detections })
     }
 

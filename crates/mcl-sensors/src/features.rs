@@ -4,7 +4,7 @@
 //! - [`ArticleFeatures`]: the article's three numbers: the centre of gravity of the area enclosed by connecting the
 //!   scan's end points, in the robot's frame, in polar coordinates (distance, bearing), and the mean range.
 //! - [`RobustFeatures`]: the same centre of gravity from ranges clipped at a few metres (default 8 m), the median
-//!   range instead of the mean, and optionally the minimum, the maximum and sector means (SPEC §3.4: real ranges
+//!   range instead of the mean, and optionally the minimum, the maximum and sector means (real ranges
 //!   often exceed the map's, through glass and open doors, and a single long beam moves the mean and the centre of
 //!   gravity a lot; clipping and the median bound its influence).
 //! - [`Subsampled`]: any feature map computed on `n` evenly spaced beams of the scan, so that a sampler trained on
@@ -210,7 +210,7 @@ pub struct RobustFeatureConfig {
     /// Append the largest clipped range.
     pub max_range: bool,
     /// Append the mean clipped range of this many equal sectors of consecutive beams (0 for none; the richer set
-    /// of SPEC §3.4 uses 6). Beam `i` of `n` falls in sector `⌊i · k / n⌋`.
+    /// uses 6). Beam `i` of `n` falls in sector `⌊i · k / n⌋`.
     pub sectors: u32,
 }
 
@@ -222,7 +222,7 @@ impl Default for RobustFeatureConfig {
 }
 
 impl RobustFeatureConfig {
-    /// The richer set of SPEC §3.4: the robust set plus minimum, maximum and six sector means (11 features).
+    /// The richer set: the robust set plus minimum, maximum and six sector means (11 features).
     pub fn rich() -> Self {
         Self { min_range: true, max_range: true, sectors: 6, ..Self::default() }
     }
@@ -343,7 +343,7 @@ impl ScanFeatures for RobustFeatures {
 
 /// A feature map computed on `beams` evenly spaced beams of the scan (beam `round(i · (n − 1) / (beams − 1))` for
 /// `i = 0 … beams − 1`, so the first and last beams are kept). Scans with at most `beams` beams are used whole.
-/// SPEC §3.2: the article's laser model uses 60 beams spread over 180°.
+/// The article's laser model uses 60 beams spread over 180° (§6.4).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Subsampled<F> {
     inner: F,

@@ -1,5 +1,5 @@
 //! Training learned dual samplers for range sensors, and the [`DualSampler`] adaptor that serves them to the filter
-//! (the article's §5, SPEC §3.4).
+//! (the article's §5).
 //!
 //! The sampler itself lives in `mcl-density-tree` ([`LearnedSampler`]: a feature grid with a kd-tree over poses per
 //! cell; [`PoolSampler`]: nearest-neighbour pools). This module produces its training tuples `⟨f(o), x, w⟩` from
@@ -280,7 +280,7 @@ struct Chunk {
 /// Configuration of synthetic training (the article's §5, scheme 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SyntheticConfig {
-    /// Number of training scans (the article: about a million; SPEC §3.4: 3 × 10⁵ – 10⁶).
+    /// Number of training scans (the article: about a million; 3 × 10⁵ – 10⁶ serve a building).
     pub scans: usize,
     /// Seed of the master random stream.
     pub seed: u64,
@@ -420,7 +420,7 @@ where
 /// split every node holding at least 3 poses (`min_split_count = 3`, no mass threshold), so a leaf holds at most
 /// two. On the office and CSAIL maps (tests `learned_office`, `learned_csail`) finer leaves raised the fraction of
 /// dual samples near the true pose markedly (coarse leaves smear a cell's mass over poses far from the data), and
-/// `min_split_count = 3` keeps a CSAIL sampler from 3 × 10⁵ scans within the 20 MB of SPEC §7 (2 doubles it).
+/// `min_split_count = 3` keeps a CSAIL sampler from 3 × 10⁵ scans within 20 MB, the size a building's sampler should keep to (2 doubles it).
 pub fn recommended_grid_config(bounds: PoseBox, dim: usize, scans: usize) -> mcl_density_tree::LearnedSamplerConfig {
     let bins = ((scans as f64 / 300.0).powf(1.0 / dim.max(1) as f64).floor() as u32).max(2);
     let axes = vec![mcl_density_tree::AxisSpec::Quantile { bins }; dim];
@@ -430,7 +430,7 @@ pub fn recommended_grid_config(bounds: PoseBox, dim: usize, scans: usize) -> mcl
     config
 }
 
-/// Heap memory of a trained sampler (SPEC §7: a learned laser sampler for a building must fit in 20 MB).
+/// Heap memory of a trained sampler (a learned laser sampler for a building should fit in 20 MB).
 pub trait SamplerMemory {
     /// Heap bytes held.
     fn memory_bytes(&self) -> usize;

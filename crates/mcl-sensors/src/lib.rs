@@ -11,7 +11,7 @@
 //! - [`ceiling`]: the upward ceiling camera (§2.7, §6.3) with an exact dual sampler.
 //! - [`features`]: scan features for the learned dual samplers (§5): the article's three and a robust set.
 //! - [`learned`]: training learned dual samplers (§5) and the [`LearnedDual`] adaptor to the filter.
-//! - [`bearing`]: the bearing camera of the article's simulations (§2.5, SPEC §4), with an exact dual sampler.
+//! - [`bearing`]: the bearing camera of the article's simulations (§2.5; the reconstruction is in docs/experiments.md), with an exact dual sampler.
 
 pub mod bearing;
 pub mod ceiling;

@@ -3,7 +3,7 @@
 //! corrected pose is known, puts dual samples within 0.5 m and 30° of the true pose at least 20× as often as
 //! uniform sampling over the free space, on average over the scans. Reports the mean and median enrichment and
 //! the fraction of scans that get any sample near the truth, for the article's features and the robust ones
-//! (grid samplers), and for the rich set with nearest-neighbour pools; also build time and memory (SPEC §7: at
+//! (grid samplers), and for the rich set with nearest-neighbour pools; also build time and memory (the target: at
 //! most 20 MB). Run with `--nocapture` to see the figures.
 //!
 //! The training laser is the tests' simple simulator with the real sensor's 81.83 m range: σ = 5 cm, 3%

@@ -1,5 +1,5 @@
 //! The filter with the real laser models (likelihood field and beam model, a 360° scanner) on a small asymmetric
-//! room survives every reading (SPEC §8): all-max-range scans, scans with no return at all, all-NaN scans, scans
+//! room survives every reading: all-max-range scans, scans with no return at all, all-NaN scans, scans
 //! taken from outside the map that no particle explains, scans ending 1 cm from the sensor, a set started outside
 //! the map, and extreme sensor parameters. It never panics, never holds a NaN, and recovers once the readings allow
 //! it (augmented MCL and MCL with random samples; plain MCL has no way back and only has to stay finite).

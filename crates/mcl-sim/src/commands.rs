@@ -2,12 +2,12 @@
 //! as a `clap::Args` struct and runs with one function; errors come back as `anyhow` errors naming the file, line
 //! or parameter, which `mcl` prints before exiting with a non-zero status.
 
-use crate::output::atomic_write;
-use crate::progress::Progress;
 use crate::render::{GifWriter, Renderer, Scene, save_png};
 use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::Algorithm;
 use mcl_geometry::{Point2, Pose2};
+use mcl_harness::journal::atomic_write;
+use mcl_harness::progress::Progress;
 use mcl_localizer::dual::{DualTraining, RealDual};
 use mcl_localizer::evaluate::{EvalReport, EvalSettings, Frames, evaluate_trajectory};
 use mcl_localizer::inputs::{FrameSpec, InitSpec, LogFormat, first_pose, read_log, read_map, read_reference};

@@ -1,47 +1,126 @@
-//! Where the real-data experiments find their data: the data folder (`--data DIR`, else the environment variable
-//! `MCL_DATA_DIR`, else `/work/shared/data`) for full runs, and the small copies in the repository's `fixtures/`
-//! for `--quick` runs, so that the tests run on a clean clone. See `fixtures/SOURCES.md` for what each fixture is.
+//! Where the real-data experiments find their data: a data folder laid out like the repository's `data/` (see its
+//! README), given with `--data DIR` or the environment variable `MCL_DATA_DIR`; without either, the copy of the
+//! repository's `data/` embedded in the program when it was built, written once into the cache folder beside the
+//! experiments' output folders. A file `NAME` of a dataset is found as `NAME` or `NAME.gz`.
 //!
 //! | dataset | log | map | reference |
 //! | --- | --- | --- | --- |
 //! | `csail` | `mit_csail/mit-csail.clf` (1988 scans, raw odometry) | `maps/csail.yaml` | the 406 corrected poses of `mit_csail/mit-csail-406scans-raw-vs-corrected.txt`, in the corrected log's frame, mapped into the map by `maps/ALIGNMENT_derived.txt` |
-//! | `intel` | `intel_lab/intel-910scans-raw-odometry.flaser.log` (910 scans, raw odometry) | built by `mcl map` from `corrected_logs/intel-corrected.log.gz` (same frame as the reference) | the 910 corrected poses of `intel_lab/intel-910scans-raw-vs-corrected.txt`; relations `relations/intel.relations` |
+//! | `intel` | `intel_lab/intel-910scans-raw-odometry.flaser.log` (910 scans, raw odometry) | built by occupancy mapping from `corrected_logs/intel-corrected.log.gz` (same frame as the reference) | the 910 corrected poses of `intel_lab/intel-910scans-raw-vs-corrected.txt`; relations `relations/intel.relations` |
 //! | `wean1`…`wean4` | `cmu_wean_hall/robotdata1.log` … `4` | `cmu_wean_hall/wean.dat.gz` | none |
 //!
-//! Quick versions: CSAIL's first 200 scans (`fixtures/logs/mit-csail-head200.clf`) with the fixture map; Intel's
-//! first 300 scans and a map built from the first 300 corrected scans (`fixtures/real/`); Wean log 1's first 300
-//! records (`fixtures/logs/robotdata1-head300.log`).
+//! Quick versions (`--quick`) replace the logs by the short ones of `quick/`: CSAIL's first 200 scans, Intel's first
+//! 300 scans with a map built from the first 300 corrected scans, and Wean log 1's first 300 records.
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use mcl_localizer::inputs::FrameSpec;
 use std::path::{Path, PathBuf};
-
-/// The default data folder.
-pub const DEFAULT_DATA_DIR: &str = "/work/shared/data";
+use std::sync::OnceLock;
 
 /// The environment variable naming the data folder.
 pub const DATA_DIR_ENV: &str = "MCL_DATA_DIR";
 
-/// The data folder given on the command line (`mcl experiment NAME --data DIR`), set once by the program.
-static DATA_DIR_FLAG: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+mod embedded {
+    include!(concat!(env!("OUT_DIR"), "/embedded_data.rs"));
+}
 
-/// Records the `--data DIR` flag for [`data_dir`] (the first call wins).
+/// The data folder given on the command line (`mcl experiment NAME --data DIR`), set once by the program.
+static DATA_DIR_FLAG: OnceLock<PathBuf> = OnceLock::new();
+
+/// Records the `--data DIR` flag for [`data_source`] (the first call wins).
 pub fn set_data_dir(dir: PathBuf) {
     let _ = DATA_DIR_FLAG.set(dir);
 }
 
-/// The data folder: `flag`, else the recorded `--data` flag ([`set_data_dir`]), else `MCL_DATA_DIR`, else
-/// [`DEFAULT_DATA_DIR`].
-pub fn data_dir(flag: Option<&Path>) -> PathBuf {
-    match flag.or(DATA_DIR_FLAG.get().map(PathBuf::as_path)) {
-        Some(p) => p.to_path_buf(),
-        None => std::env::var_os(DATA_DIR_ENV).map(PathBuf::from).unwrap_or_else(|| PathBuf::from(DEFAULT_DATA_DIR)),
+/// Where the data comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DataSource {
+    /// A folder given with `--data` or `MCL_DATA_DIR`.
+    Folder(PathBuf),
+    /// The copy embedded in the program.
+    Embedded,
+}
+
+impl DataSource {
+    /// How the experiments' configurations name it (the same on every machine for the embedded copy).
+    pub fn label(&self) -> String {
+        match self {
+            DataSource::Folder(p) => p.display().to_string(),
+            DataSource::Embedded => format!("embedded data (fingerprint {:016x})", embedded_fingerprint()),
+        }
     }
 }
 
-/// The repository's `fixtures/` folder.
-pub fn fixtures_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..").join("fixtures")
+/// The data source: the `--data` flag, else `MCL_DATA_DIR`, else the embedded copy.
+pub fn data_source() -> DataSource {
+    match DATA_DIR_FLAG.get().cloned().or_else(|| std::env::var_os(DATA_DIR_ENV).map(PathBuf::from)) {
+        Some(p) => DataSource::Folder(p),
+        None => DataSource::Embedded,
+    }
+}
+
+/// The data folder to read: the given one, or the embedded copy written into `cache` (once; a later call finds it
+/// there).
+pub fn data_dir(cache: &Path) -> Result<PathBuf> {
+    match data_source() {
+        DataSource::Folder(p) => Ok(p),
+        DataSource::Embedded => materialize(&cache.join(format!("data-{:016x}", embedded_fingerprint()))),
+    }
+}
+
+/// A fingerprint of the embedded files (names and bytes), so a folder written by another build is not reused.
+fn embedded_fingerprint() -> u64 {
+    let mut h = mcl_geometry::Fnv1a64::new();
+    for (name, bytes) in embedded::FILES {
+        h.write(name.as_bytes());
+        h.write(bytes);
+    }
+    h.finish()
+}
+
+/// Writes the embedded data folder into `dir` (decompressing the files that were not gzip in the repository) and
+/// returns it; a folder already complete is reused. Files are written atomically and the folder is marked complete
+/// last, so an interrupted write is redone.
+fn materialize(dir: &Path) -> Result<PathBuf> {
+    if embedded::FILES.is_empty() {
+        bail!(
+            "this build of mcl carries no data (it was built without the repository's data/ folder): pass --data DIR \
+             or set {DATA_DIR_ENV} to a folder laid out like the repository's data/ (see data/README.md)"
+        );
+    }
+    let done = dir.join(".complete");
+    if done.exists() {
+        return Ok(dir.to_path_buf());
+    }
+    eprintln!("writing the embedded data into {}", dir.display());
+    for (name, gz) in embedded::FILES {
+        let path = dir.join(name);
+        let bytes = if name.ends_with(".gz") {
+            gz.to_vec()
+        } else {
+            gunzip(gz).with_context(|| format!("unpacking {name}"))?
+        };
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+        }
+        mcl_maps::atomic_write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+    }
+    mcl_maps::atomic_write(&done, b"").with_context(|| format!("writing {}", done.display()))?;
+    Ok(dir.to_path_buf())
+}
+
+fn gunzip(bytes: &[u8]) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut out = Vec::new();
+    flate2::read::MultiGzDecoder::new(bytes).read_to_end(&mut out)?;
+    Ok(out)
+}
+
+/// `rel` in `data`, or `rel.gz` when only the compressed file is there.
+fn find(data: &Path, rel: &str) -> PathBuf {
+    let plain = data.join(rel);
+    let gz = data.join(format!("{rel}.gz"));
+    if !plain.exists() && gz.exists() { gz } else { plain }
 }
 
 /// Where a dataset's map comes from.
@@ -89,8 +168,8 @@ impl Dataset {
         for f in files {
             if !f.exists() {
                 bail!(
-                    "dataset `{}`: {} not found (point at the data folder with --data DIR or {DATA_DIR_ENV}, or use \
-                     --quick for the fixtures)",
+                    "dataset `{}`: {} not found (point at a folder laid out like the repository's data/ with --data \
+                     DIR or {DATA_DIR_ENV}, or leave both unset to use the data built into mcl)",
                     self.name,
                     f.display()
                 );
@@ -100,74 +179,53 @@ impl Dataset {
     }
 }
 
-/// A dataset by name, from the data folder `data` (full) or from the fixtures (`quick`).
+/// A dataset by name, from the data folder `data`: the full logs, or the quick versions of `quick/`.
 pub fn dataset(name: &str, data: &Path, quick: bool) -> Result<Dataset> {
-    let fx = fixtures_dir();
-    let d = |p: &str| data.join(p);
-    Ok(match (name, quick) {
-        ("csail", false) => Dataset {
+    let d = |p: &str| find(data, p);
+    let log = |full: &str, short: &str| if quick { d(&format!("quick/{short}")) } else { d(full) };
+    Ok(match name {
+        "csail" => Dataset {
             name: name.into(),
-            log: d("mit_csail/mit-csail.clf"),
+            log: log("mit_csail/mit-csail.clf", "mit-csail-head200.clf"),
             map: MapSource::File(d("maps/csail.yaml")),
             reference: Some(d("mit_csail/mit-csail-406scans-raw-vs-corrected.txt")),
             reference_frame: FrameSpec::MapAlignment { file: d("maps/ALIGNMENT_derived.txt"), name: "csail".into() },
             relations: None,
         },
-        ("csail", true) => Dataset {
+        "intel" => Dataset {
             name: name.into(),
-            log: fx.join("logs/mit-csail-head200.clf"),
-            map: MapSource::File(fx.join("maps/csail.yaml")),
-            reference: Some(fx.join("logs/mit-csail-406scans-raw-vs-corrected.txt")),
-            reference_frame: FrameSpec::MapAlignment {
-                file: fx.join("logs/ALIGNMENT_derived.txt"),
-                name: "csail".into(),
+            log: log(
+                "intel_lab/intel-910scans-raw-odometry.flaser.log",
+                "intel-910scans-raw-odometry-first300.flaser.log",
+            ),
+            map: MapSource::Built {
+                corrected_log: if quick {
+                    d("quick/intel-corrected-first300scans.log")
+                } else {
+                    d("corrected_logs/intel-corrected.log")
+                },
             },
-            relations: None,
-        },
-        ("intel", false) => Dataset {
-            name: name.into(),
-            log: d("intel_lab/intel-910scans-raw-odometry.flaser.log"),
-            map: MapSource::Built { corrected_log: d("corrected_logs/intel-corrected.log.gz") },
             reference: Some(d("intel_lab/intel-910scans-raw-vs-corrected.txt")),
             reference_frame: FrameSpec::None,
             relations: Some(d("relations/intel.relations")),
         },
-        ("intel", true) => Dataset {
-            name: name.into(),
-            log: fx.join("real/intel-910scans-raw-odometry-first300.flaser.log.gz"),
-            map: MapSource::Built { corrected_log: fx.join("real/intel-corrected-first300scans.log.gz") },
-            reference: Some(fx.join("logs/intel-910scans-raw-vs-corrected.txt")),
-            reference_frame: FrameSpec::None,
-            relations: Some(fx.join("logs/intel.relations")),
-        },
-        (w, quick) if w.starts_with("wean") => {
+        w if w.starts_with("wean") => {
             let k: u8 = w[4..].parse().ok().filter(|k| (1..=4).contains(k)).ok_or_else(|| {
                 anyhow::anyhow!("unknown dataset `{w}` (expected csail, intel, wean1, wean2, wean3 or wean4)")
             })?;
-            if quick {
-                if k != 1 {
-                    bail!("dataset `{w}` has no quick fixture (only wean1 does)");
-                }
-                Dataset {
-                    name: name.into(),
-                    log: fx.join("logs/robotdata1-head300.log"),
-                    map: MapSource::File(fx.join("maps/wean.dat.gz")),
-                    reference: None,
-                    reference_frame: FrameSpec::None,
-                    relations: None,
-                }
-            } else {
-                Dataset {
-                    name: name.into(),
-                    log: d(&format!("cmu_wean_hall/robotdata{k}.log")),
-                    map: MapSource::File(d("cmu_wean_hall/wean.dat.gz")),
-                    reference: None,
-                    reference_frame: FrameSpec::None,
-                    relations: None,
-                }
+            if quick && k != 1 {
+                bail!("dataset `{w}` has no quick version (only wean1 does)");
+            }
+            Dataset {
+                name: name.into(),
+                log: log(&format!("cmu_wean_hall/robotdata{k}.log"), "robotdata1-head300.log"),
+                map: MapSource::File(d("cmu_wean_hall/wean.dat")),
+                reference: None,
+                reference_frame: FrameSpec::None,
+                relations: None,
             }
         }
-        (other, _) => bail!("unknown dataset `{other}` (expected csail, intel, wean1, wean2, wean3 or wean4)"),
+        other => bail!("unknown dataset `{other}` (expected csail, intel, wean1, wean2, wean3 or wean4)"),
     })
 }
 
@@ -176,14 +234,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn quick_datasets_exist_in_the_repository() {
-        for name in ["csail", "intel", "wean1"] {
-            let d = dataset(name, Path::new("/nonexistent"), true).unwrap();
-            d.check().unwrap();
+    fn the_embedded_data_holds_every_dataset_full_and_quick() {
+        assert!(!embedded::FILES.is_empty(), "the program is built with the repository's data");
+        let dir = std::env::temp_dir().join(format!("mcl-sim-embedded-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let data = materialize(&dir).unwrap();
+        for name in ["csail", "intel", "wean1", "wean2", "wean3", "wean4"] {
+            dataset(name, &data, false).unwrap().check().unwrap();
         }
-        assert!(dataset("wean2", Path::new("/x"), true).is_err());
-        assert!(dataset("mars", Path::new("/x"), false).is_err());
-        let full = dataset("csail", Path::new("/nonexistent"), false).unwrap();
-        assert!(full.check().unwrap_err().to_string().contains("--data"));
+        for name in ["csail", "intel", "wean1"] {
+            dataset(name, &data, true).unwrap().check().unwrap();
+        }
+        // Files the repository keeps compressed stay compressed; the others are written as they were.
+        assert!(data.join("mit_csail/mit-csail.clf.gz").exists() && data.join("maps/csail.pgm").exists());
+        let yaml = std::fs::read_to_string(data.join("maps/csail.yaml")).unwrap();
+        assert!(yaml.contains("image: csail.pgm"), "{yaml}");
+        // A second call reuses the folder.
+        assert_eq!(materialize(&dir).unwrap(), data);
+        assert!(dataset("wean2", &data, true).is_err());
+        assert!(dataset("mars", &data, false).is_err());
+        let missing = dataset("csail", Path::new("/nonexistent"), false).unwrap();
+        assert!(missing.check().unwrap_err().to_string().contains("--data"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -6,11 +6,11 @@
 //! The map is scaled so that its larger side is `max_size` pixels (cells are averaged when shrinking, repeated when
 //! growing); everything is drawn in the map's grid frame, so rotated map origins are handled.
 
-use crate::output::atomic_write;
 use anyhow::{Context, Result};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, Rgb, RgbImage};
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2};
+use mcl_harness::journal::atomic_write;
 use mcl_sensors::RangeScan;
 use std::path::{Path, PathBuf};
 

@@ -8,13 +8,13 @@
 //! `sonar` as in `laser-kidnap` and `sonar-kidnap`, `ceiling` as in `ceiling`). PNGs are written atomically as
 //! `step-NNNN.png`, with `errors.csv` holding the position error after every step.
 
-use crate::experiments::harness::{Csv, fmt};
 use crate::render::{Renderer, Scene, save_png};
-use crate::runner::point_hash;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use mcl_filter::{Algorithm, DualSampler, FilterParams, ParticleSet, SensorModel, seeded_for};
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2};
+use mcl_harness::experiment::{Csv, fmt};
+use mcl_harness::runner::point_hash;
 use mcl_scenarios::landmark::LandmarkConfig;
 use mcl_scenarios::map_world::{MapWorld, RunWorld, StartKind};
 use mcl_scenarios::{ceiling, range};

@@ -1,4 +1,4 @@
-//! The bad-input corpus (`fixtures/bad/`, SPEC §8): every broken file gives a clear error naming the file, the line
+//! The bad-input corpus (`fixtures/bad/`, docs/reliability.md): every broken file gives a clear error naming the file, the line
 //! or the field, and a non-zero exit from `mcl`, never a panic. The expected messages are the table of
 //! `fixtures/bad/README.md`, which this test reads; every file of the folder must be listed there, and the valid
 //! companions (`good.*`) must work with every command that takes them.

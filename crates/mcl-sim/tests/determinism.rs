@@ -1,4 +1,4 @@
-//! Determinism (SPEC §3.3, §8): the same seed gives byte-identical results on rayon pools of 1 and 2 threads in one
+//! Determinism: the same seed gives byte-identical results on rayon pools of 1 and 2 threads in one
 //! process (real-data localisation with MCL, Mixture-MCL with a freshly trained learned dual sampler, and KLD
 //! sampling from a uniform start), and across two processes (`mcl localize` and `mcl experiment` run twice, every
 //! output file compared byte for byte; of the manifest only the wall-clock fields may differ).

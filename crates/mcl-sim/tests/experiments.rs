@@ -1,4 +1,4 @@
-//! Every experiment runs in quick mode and writes its files (SPEC §5): the CSV with its columns, the figure as PNG
+//! Every experiment runs in quick mode and writes its files: the CSV with its columns, the figure as PNG
 //! and SVG, summary.md and manifest.json.
 
 use std::path::{Path, PathBuf};

@@ -1,15 +1,18 @@
 //! The frame and laser-mounting conventions of the real data, checked against the maps: at the reference poses
 //! (SLAM-corrected, mapped into the map by the data folder's alignment), the scans fit the map best with the laser at
 //! the robot's centre, as the logs' `robot_frontlaser_offset 0.0` says (the FLASER lines of the raw logs carry the
-//! same pose twice, so they cannot tell). CSAIL runs on the repository's fixtures; Intel needs the data folder
-//! (`MCL_DATA_DIR`, default `/work/shared/data`) and is skipped with a note without it.
+//! same pose twice, so they cannot tell). CSAIL runs on the repository's fixtures, Intel on its data folder.
 
 use mcl_geometry::Pose2;
 use mcl_localizer::inputs::{FrameSpec, read_log, read_map, read_reference};
 use mcl_localizer::laser::{ScanConversion, scan_fit};
 use mcl_logs::Trajectory;
-use mcl_sim::datasets::{data_dir, fixtures_dir};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// The repository the tests run in.
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..")
+}
 
 /// Mean scan fit (share of returns within 10 cm of an occupied cell) of the log's scans at the reference poses,
 /// with the laser `dx` metres ahead of the robot's centre.
@@ -39,7 +42,7 @@ fn fits(log: &Path, map: &Path, reference: &Trajectory) -> (Vec<(f64, f64)>, f64
 
 #[test]
 fn csail_scans_fit_the_map_with_the_laser_at_the_centre() {
-    let fx = fixtures_dir();
+    let fx = repo().join("fixtures");
     let align = FrameSpec::MapAlignment { file: fx.join("logs/ALIGNMENT_derived.txt"), name: "csail".into() };
     let reference = read_reference(&fx.join("logs/mit-csail-406scans-raw-vs-corrected.txt"))
         .unwrap()
@@ -57,17 +60,13 @@ fn csail_scans_fit_the_map_with_the_laser_at_the_centre() {
 
 #[test]
 fn intel_scans_fit_the_independent_map_best_with_the_laser_at_the_centre() {
-    let data = data_dir(None);
+    let data = repo().join("data");
     let (log, map, join, align_file) = (
-        data.join("intel_lab/intel-910scans-raw-odometry.flaser.log"),
+        data.join("intel_lab/intel-910scans-raw-odometry.flaser.log.gz"),
         data.join("maps/intel.yaml"),
         data.join("intel_lab/intel-910scans-raw-vs-corrected.txt"),
         data.join("maps/ALIGNMENT_derived.txt"),
     );
-    if ![&log, &map, &join, &align_file].iter().all(|p| p.exists()) {
-        eprintln!("skipped: the Intel data is not in {}", data.display());
-        return;
-    }
     let align = FrameSpec::MapAlignment { file: align_file, name: "intel".into() };
     let reference = read_reference(&join).unwrap().transformed(&align.resolve().unwrap().unwrap());
     let (v, best) = fits(&log, &map, &reference);

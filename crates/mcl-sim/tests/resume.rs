@@ -1,4 +1,4 @@
-//! Experiment results are never lost or half-written (SPEC §8): an experiment killed with SIGKILL part way resumes
+//! Experiment results are never lost or half-written: an experiment killed with SIGKILL part way resumes
 //! from its journal and produces the same final files as an uninterrupted run, also when the kill tore the last
 //! journal line; and a run killed at any moment while it writes its final files never leaves a partial file under a
 //! final name (they are written to a temporary file and renamed).

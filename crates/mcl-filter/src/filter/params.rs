@@ -8,7 +8,7 @@ use std::str::FromStr;
 use std::time::Duration;
 use thiserror::Error;
 
-/// The filters of the article and its baselines, by the names used on the command line and in every CSV (SPEC §5).
+/// The filters of the article and its baselines, by the names used on the command line and in every CSV.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
@@ -37,7 +37,7 @@ pub enum Algorithm {
 }
 
 impl Algorithm {
-    /// Every algorithm, in the order of SPEC §5.
+    /// Every algorithm, in the order of the experiments' tables.
     pub const ALL: [Algorithm; 10] = [
         Algorithm::Mcl,
         Algorithm::Dual,
@@ -174,7 +174,7 @@ impl Default for DualWeighting {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct FilterParams {
-    /// The algorithm (SPEC §5 names).
+    /// The algorithm (the names of [`Algorithm::name`]).
     pub algorithm: Algorithm,
     /// m: number of particles of the fixed-size filters, and of the initial set of KLD and any-time filters.
     pub particles: usize,

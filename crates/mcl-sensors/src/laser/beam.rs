@@ -38,7 +38,7 @@ use std::f64::consts::TAU;
 use std::sync::Arc;
 
 /// The z_short used by [`BeamModelParams::at_noise_level`] (and the sonar's): a fixed 5% of unexpected short
-/// readings, independent of the noise level, which SPEC §4 does not set.
+/// readings, independent of the noise level (the noise law of docs/experiments.md sets only σ, z_rand and z_max).
 pub const NOISE_LEVEL_Z_SHORT: f64 = 0.05;
 
 /// Parameters of the laser beam model, named as nav2_amcl names them where the concept is the same. Validate them

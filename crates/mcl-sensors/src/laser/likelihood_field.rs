@@ -91,7 +91,7 @@ impl Default for LikelihoodFieldParams {
 }
 
 impl LikelihoodFieldParams {
-    /// The laser of SPEC §4 at noise level `p` (a fraction): σ_hit = p · 1 m, z_rand = p, z_max = p / 2, z_hit the
+    /// The laser at noise level `p` (a fraction): σ_hit = p · 1 m, z_rand = p, z_max = p / 2, z_hit the
     /// rest; other fields at their defaults. Valid for `0 < p ≤ 2/3`.
     pub fn at_noise_level(p: f64) -> Self {
         Self { z_hit: 1.0 - 1.5 * p, z_rand: p, z_max: 0.5 * p, sigma_hit: p, ..Self::default() }

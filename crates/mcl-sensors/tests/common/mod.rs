@@ -1,6 +1,6 @@
 //! Shared helpers of the learned-sampler tests: a simple laser simulator (exact ray casting plus Gaussian noise,
 //! occasional max-range readings and random readings), the CSAIL real-data loader, and the enrichment measure of
-//! SPEC §3.4 (the fraction of dual samples near the true pose against uniform sampling over the free space).
+//! the sensors README (the fraction of dual samples near the true pose against uniform sampling over the free space).
 
 #![allow(dead_code)]
 
@@ -83,7 +83,7 @@ impl SimpleLaser {
     }
 }
 
-/// Within 0.5 m and 30° of the truth (SPEC §3.4).
+/// Within 0.5 m and 30° of the truth.
 pub fn near(a: &Pose2, truth: &Pose2) -> bool {
     a.position().distance(truth.position()) <= 0.5 && angle_diff(a.theta, truth.theta).abs() <= 30f64.to_radians()
 }
@@ -228,7 +228,7 @@ pub fn build_pool(set: &mcl_sensors::TrainingSet, map: &OccupancyGrid, pool: u32
     b.build().unwrap()
 }
 
-/// The CSAIL map and the 406 real scans with their corrected poses in the map frame (SPEC §3.4, data README):
+/// The CSAIL map and the 406 real scans with their corrected poses in the map frame (data/README.md):
 /// scans from `fixtures/logs/csail-406/` joined row by row with the join file (checked by timestamp), corrected
 /// poses moved into the map by `ALIGNMENT_derived.txt`'s transform (φ = −130°, t = (49.8, 43.05)).
 pub fn csail() -> (OccupancyGrid, Vec<(RangeScan, Pose2)>) {

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 /// Robust Monte Carlo localisation (Thrun, Fox, Burgard, Dellaert 2001): the article's experiments, and
 /// localisation on real robot logs.
 #[derive(Parser, Debug)]
-#[command(name = "mcl", version, about, long_about = None)]
+#[command(name = "mcl", version = concat!(env!("CARGO_PKG_VERSION"), " (", env!("MCL_GIT_REVISION"), ")"), about, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -23,7 +23,8 @@ enum Command {
         name: ExperimentName,
         #[command(flatten)]
         args: ExperimentArgs,
-        /// Data folder of the real-data experiments (real-*) [default: $MCL_DATA_DIR, else /work/shared/data]
+        /// Data folder of the real-data experiments (real-*), laid out like the repository's data/ [default:
+        /// $MCL_DATA_DIR, else the copy of the repository's data/ built into mcl]
         #[arg(long)]
         data: Option<std::path::PathBuf>,
     },
@@ -44,7 +45,7 @@ fn main() -> ExitCode {
             if let Some(d) = data {
                 mcl_sim::datasets::set_data_dir(d);
             }
-            experiments::run(name, &args)
+            experiments::run_named(name, &args)
         }
         Command::Localize(args) => mcl_sim::commands::localize(&args),
         Command::Evaluate(args) => mcl_sim::commands::evaluate(&args).map(|_| ()),

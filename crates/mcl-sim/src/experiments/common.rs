@@ -1,10 +1,9 @@
 //! Flags shared by every experiment, the output folder, and the configuration guard that keeps a resumed run from
 //! mixing in results of another configuration.
 
-use crate::output::atomic_write;
-use crate::runner::Shard;
 use anyhow::{Context, Result, bail};
 use mcl_filter::{Algorithm, FilterParams};
+use mcl_harness::runner::Shard;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -97,9 +96,21 @@ impl ExperimentArgs {
         self.out.clone().unwrap_or_else(|| Path::new("target").join("experiments").join(name))
     }
 
+    /// How the harness runs experiment `name` with these flags.
+    pub fn settings(&self, name: &str) -> mcl_harness::Settings {
+        mcl_harness::Settings {
+            out: self.out_dir(name),
+            fresh: self.fresh,
+            shard: self.shard,
+            threads: self.threads,
+            seed: self.seed,
+            revision: crate::GIT_REVISION,
+        }
+    }
+
     /// Where trained samplers are cached: `cache/` beside the output folders.
     pub fn cache_dir(&self, name: &str) -> PathBuf {
-        super::harness::cache_dir_of(&self.out_dir(name))
+        mcl_harness::experiment::cache_dir_of(&self.out_dir(name))
     }
 
     /// Checks the flags every experiment shares.
@@ -121,26 +132,6 @@ impl ExperimentArgs {
             bail!("--threads must be at least 1");
         }
         Ok(())
-    }
-}
-
-/// Prepares the output folder: with `--fresh` removes an earlier run's journal; otherwise refuses to resume from
-/// runs made with a different configuration (`runs/config.json` records the configuration the runs depend on).
-pub fn prepare_out_dir<C: Serialize>(dir: &Path, config: &C, fresh: bool) -> Result<()> {
-    let runs = dir.join("runs");
-    if fresh && runs.exists() {
-        std::fs::remove_dir_all(&runs).with_context(|| format!("removing {}", runs.display()))?;
-    }
-    std::fs::create_dir_all(&runs).with_context(|| format!("creating {}", runs.display()))?;
-    let path = runs.join("config.json");
-    let json = serde_json::to_string_pretty(config)?;
-    match std::fs::read_to_string(&path) {
-        Ok(old) if old == json => Ok(()),
-        Ok(_) => bail!(
-            "{} holds runs of a different configuration; use --fresh to discard them or --out for another folder",
-            dir.display()
-        ),
-        Err(_) => atomic_write(&path, json.as_bytes()).with_context(|| format!("writing {}", path.display())),
     }
 }
 
@@ -166,13 +157,6 @@ pub fn range_world(
         );
     }
     Ok(world)
-}
-
-/// Configures the global thread pool once (later calls keep the first setting).
-pub fn init_threads(threads: Option<usize>) {
-    if let Some(n) = threads {
-        let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
-    }
 }
 
 /// Applies `KEY=VALUE` overrides to serialisable parameters: the value is read as JSON when it parses as JSON (a

@@ -9,12 +9,12 @@
 //! runs, which execute in parallel (one core each, unless the filter's own parallelism takes the other).
 
 use super::common::ExperimentArgs;
-use super::harness::{Check, Csv, Experiment, Report, fmt};
-use crate::plot::{LineChart, Series};
-use crate::runner::{Point, Results, point_hash};
-use crate::stats::summarize;
 use anyhow::{Context, Result, bail};
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
+use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
+use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::runner::{Point, Results, point_hash};
+use mcl_harness::stats::summarize;
 use mcl_markov::{MarkovGrid, MarkovParams, SelectiveUpdate};
 use mcl_scenarios::map_world::{StartKind, odometry_model};
 use mcl_scenarios::range::{RangeScenarioConfig, RangeSensor, RangeWorld};
@@ -99,6 +99,7 @@ pub struct GridVsMcl {
 
 impl Experiment for GridVsMcl {
     const NAME: &'static str = "grid-vs-mcl";
+    type Args = ExperimentArgs;
     type Config = Config;
     type Point = GridPoint;
     type Record = Record;

@@ -15,13 +15,13 @@
 //! choosing the value with the smallest mean error after the kidnapping, and the chosen values are reported.
 
 use super::common::ExperimentArgs;
-use super::harness::{Check, Csv, Experiment, Report, Stage, fmt};
 use super::labels::algorithm_label;
-use crate::plot::{LineChart, Series};
-use crate::runner::{Point, Results, point_hash};
-use crate::stats::{Summary, summarize};
 use anyhow::{Result, anyhow, bail};
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
+use mcl_harness::experiment::{Check, Csv, Experiment, Report, Stage, fmt};
+use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::runner::{Point, Results, point_hash};
+use mcl_harness::stats::{Summary, summarize};
 use mcl_scenarios::ceiling::{self, CeilingScenarioConfig};
 use mcl_scenarios::landmark::LandmarkConfig;
 use mcl_scenarios::map_world::StartKind;
@@ -128,7 +128,7 @@ impl Variant {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Curve {
     /// Distance between the estimate and the truth after each step, cm.
-    #[serde(with = "crate::output::floats")]
+    #[serde(with = "mcl_harness::journal::floats")]
     pub errors_cm: Vec<f64>,
 }
 
@@ -160,6 +160,7 @@ pub struct KidnapExperiment<K> {
 
 impl<K: KidnapKind> Experiment for KidnapExperiment<K> {
     const NAME: &'static str = K::NAME;
+    type Args = ExperimentArgs;
     type Config = Config;
     type Point = Variant;
     type Record = Curve;

@@ -1,4 +1,4 @@
-//! The article's experiments, one command each (SPEC §5): `mcl experiment NAME [FLAGS]`.
+//! The article's experiments, one command each: `mcl experiment NAME [FLAGS]`.
 //!
 //! Every experiment writes into its output folder (default `target/experiments/NAME/`): `NAME.csv`, the figure
 //! `NAME.png` and `NAME.svg`, `summary.md` (our numbers beside the article's), `manifest.json` (revision,
@@ -6,7 +6,6 @@
 
 pub mod common;
 pub mod grid_vs_mcl;
-pub mod harness;
 pub mod kidnap;
 pub mod labels;
 pub mod noise_sweep;
@@ -71,20 +70,26 @@ impl ExperimentName {
     }
 }
 
+/// Runs one experiment on the harness, with the settings of the flags.
+fn run<E: mcl_harness::Experiment<Args = ExperimentArgs>>(args: &ExperimentArgs) -> Result<()> {
+    args.validate()?;
+    mcl_harness::run::<E>(args, &args.settings(E::NAME))
+}
+
 /// Runs one experiment (or all of them).
-pub fn run(name: ExperimentName, args: &ExperimentArgs) -> Result<()> {
+pub fn run_named(name: ExperimentName, args: &ExperimentArgs) -> Result<()> {
     match name {
-        ExperimentName::NoiseSweep => harness::run::<noise_sweep::NoiseSweep>(args),
-        ExperimentName::Kidnap => harness::run::<kidnap::KidnapExperiment<kidnap::Landmark>>(args),
-        ExperimentName::SampleSize => harness::run::<sample_size::SampleSize>(args),
-        ExperimentName::LaserKidnap => harness::run::<kidnap::KidnapExperiment<kidnap::Laser>>(args),
-        ExperimentName::SonarKidnap => harness::run::<kidnap::KidnapExperiment<kidnap::Sonar>>(args),
-        ExperimentName::Ceiling => harness::run::<kidnap::KidnapExperiment<kidnap::Ceiling>>(args),
-        ExperimentName::GridVsMcl => harness::run::<grid_vs_mcl::GridVsMcl>(args),
-        ExperimentName::Timing => harness::run::<timing::Timing>(args),
-        ExperimentName::RealTracking => harness::run::<real_tracking::RealTracking>(args),
-        ExperimentName::RealGlobal => harness::run::<real_global::RealGlobal>(args),
-        ExperimentName::RealKidnap => harness::run::<real_kidnap::RealKidnap>(args),
+        ExperimentName::NoiseSweep => run::<noise_sweep::NoiseSweep>(args),
+        ExperimentName::Kidnap => run::<kidnap::KidnapExperiment<kidnap::Landmark>>(args),
+        ExperimentName::SampleSize => run::<sample_size::SampleSize>(args),
+        ExperimentName::LaserKidnap => run::<kidnap::KidnapExperiment<kidnap::Laser>>(args),
+        ExperimentName::SonarKidnap => run::<kidnap::KidnapExperiment<kidnap::Sonar>>(args),
+        ExperimentName::Ceiling => run::<kidnap::KidnapExperiment<kidnap::Ceiling>>(args),
+        ExperimentName::GridVsMcl => run::<grid_vs_mcl::GridVsMcl>(args),
+        ExperimentName::Timing => run::<timing::Timing>(args),
+        ExperimentName::RealTracking => run::<real_tracking::RealTracking>(args),
+        ExperimentName::RealGlobal => run::<real_global::RealGlobal>(args),
+        ExperimentName::RealKidnap => run::<real_kidnap::RealKidnap>(args),
         ExperimentName::All => {
             if args.out.is_some() {
                 bail!(
@@ -94,7 +99,7 @@ pub fn run(name: ExperimentName, args: &ExperimentArgs) -> Result<()> {
             for n in ExperimentName::value_variants() {
                 if *n != ExperimentName::All {
                     eprintln!("== {} ==", n.as_str());
-                    run(*n, args)?;
+                    run_named(*n, args)?;
                 }
             }
             Ok(())

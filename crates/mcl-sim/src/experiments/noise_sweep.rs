@@ -7,13 +7,13 @@
 //! and r alone), so the comparison between algorithms is paired.
 
 use super::common::ExperimentArgs;
-use super::harness::{Check, Csv, Experiment, Report, fmt};
 use super::labels::algorithm_label;
-use crate::plot::{LineChart, Series};
-use crate::runner::{Point, Results, point_hash};
-use crate::stats::{Summary, summarize};
 use anyhow::{Result, anyhow};
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
+use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
+use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::runner::{Point, Results, point_hash};
+use mcl_harness::stats::{Summary, summarize};
 use mcl_scenarios::landmark::LandmarkConfig;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -79,7 +79,7 @@ impl Point for NoisePoint {
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct Record {
     /// Distance between the estimate and the truth after the last step, cm.
-    #[serde(with = "crate::output::float")]
+    #[serde(with = "mcl_harness::journal::float")]
     pub error_cm: f64,
 }
 
@@ -102,6 +102,7 @@ pub struct NoiseSweep {
 
 impl Experiment for NoiseSweep {
     const NAME: &'static str = "noise-sweep";
+    type Args = ExperimentArgs;
     type Config = Config;
     type Point = NoisePoint;
     type Record = Record;

@@ -4,10 +4,10 @@
 
 use super::common::ExperimentArgs;
 use crate::datasets::{Dataset, MapSource, data_dir, dataset};
-use crate::runner::Point;
 use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::Algorithm;
 use mcl_geometry::{OccupancyGrid, Pose2};
+use mcl_harness::runner::Point;
 use mcl_localizer::dual::{DualTraining, RealDual, TrainingReport};
 use mcl_localizer::inputs::{first_pose, read_log, read_map, read_reference};
 use mcl_localizer::laser::final_fit;
@@ -140,8 +140,8 @@ impl RealData {
         algorithms: &[Algorithm],
         training_scans: usize,
     ) -> Result<Self> {
-        let data = data_dir(None);
         let out = args.out_dir(experiment);
+        let data = data_dir(&args.cache_dir(experiment))?;
         let mut prepared = BTreeMap::new();
         for &name in names {
             let ds = dataset(name, &data, args.quick)?;
@@ -251,7 +251,7 @@ pub fn real_points(datasets: &[&str], algorithms: &[Algorithm], particles: &[usi
 /// The filter's seed of run `r` of a point.
 pub fn run_seed(seed: u64, point: &RealPoint, r: u64) -> u64 {
     use rand::Rng as _;
-    mcl_filter::seeded_for(seed, crate::runner::point_hash(&point.key()), r).next_u64()
+    mcl_filter::seeded_for(seed, mcl_harness::runner::point_hash(&point.key()), r).next_u64()
 }
 
 /// The parameters of the real-data experiments: nav2_amcl's defaults (the likelihood field with z_hit = z_rand =

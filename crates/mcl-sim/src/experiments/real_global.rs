@@ -11,17 +11,17 @@
 //! and cached. Parameters: nav2_amcl's defaults (see [`super::real_data::experiment_params`]).
 
 use super::common::ExperimentArgs;
-use super::harness::{Check, Csv, Experiment, Report, fmt};
 use super::labels::algorithm_label;
 use super::real_data::{
     RealData, RealPoint, errors_against, experiment_params, last_jump, real_points, refuse_simulation_flags, run_seed,
     settles_at,
 };
-use crate::plot::{LineChart, Series};
-use crate::runner::Results;
-use crate::stats::median;
 use anyhow::Result;
 use mcl_filter::Algorithm;
+use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
+use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::runner::Results;
+use mcl_harness::stats::median;
 use mcl_localizer::localize::{Init, RunOptions};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -86,6 +86,7 @@ pub struct RealGlobal {
 
 impl Experiment for RealGlobal {
     const NAME: &'static str = "real-global";
+    type Args = ExperimentArgs;
     type Config = Config;
     type Point = RealPoint;
     type Record = Record;
@@ -109,7 +110,7 @@ impl Experiment for RealGlobal {
             success_radius_m: SUCCESS_RADIUS,
             fit_success: FIT_SUCCESS,
             fit_tolerance_m: FIT_TOLERANCE,
-            data: crate::datasets::data_dir(None).display().to_string(),
+            data: crate::datasets::data_source().label(),
             quick: args.quick,
             seed: args.seed,
         };

@@ -8,16 +8,16 @@
 //! the algorithm). Runs start at the first reference pose, as in `real-tracking`.
 
 use super::common::ExperimentArgs;
-use super::harness::{Check, Csv, Experiment, Report, fmt};
 use super::labels::algorithm_label;
 use super::real_data::{
     RealData, RealPoint, errors_against, experiment_params, real_points, refuse_simulation_flags, run_seed,
 };
-use crate::plot::{LineChart, Series};
-use crate::runner::{Results, point_hash};
-use crate::stats::{Summary, summarize};
 use anyhow::{Result, anyhow};
 use mcl_filter::{Algorithm, seeded_for};
+use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
+use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::runner::{Results, point_hash};
+use mcl_harness::stats::{Summary, summarize};
 use mcl_localizer::localize::{Init, OdometryErrors, RunOptions};
 use mcl_logs::fraction_of_time_within;
 use rand::Rng as _;
@@ -70,6 +70,7 @@ pub struct RealKidnap {
 
 impl Experiment for RealKidnap {
     const NAME: &'static str = "real-kidnap";
+    type Args = ExperimentArgs;
     type Config = Config;
     type Point = RealPoint;
     type Record = Record;
@@ -88,7 +89,7 @@ impl Experiment for RealKidnap {
             training_scans,
             params: experiment_params(Algorithm::Mcl, particles[0], training_scans),
             odometry_errors: OdometryErrors::default(),
-            data: crate::datasets::data_dir(None).display().to_string(),
+            data: crate::datasets::data_source().label(),
             quick: args.quick,
             seed: args.seed,
         };

@@ -13,16 +13,16 @@
 //! [`super::real_data::experiment_params`]); each run differs only in the filter's seed.
 
 use super::common::ExperimentArgs;
-use super::harness::{Check, Csv, Experiment, Report, fmt};
 use super::labels::algorithm_label;
 use super::real_data::{
     RealData, RealPoint, errors_against, experiment_params, real_points, refuse_simulation_flags, run_seed,
 };
-use crate::plot::{LineChart, Series};
-use crate::runner::Results;
-use crate::stats::summarize;
 use anyhow::{Result, anyhow};
 use mcl_filter::Algorithm;
+use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
+use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::runner::Results;
+use mcl_harness::stats::summarize;
 use mcl_localizer::evaluate::{EvalSettings, evaluate_trajectory};
 use mcl_localizer::localize::{Init, RunOptions};
 use serde::{Deserialize, Serialize};
@@ -89,6 +89,7 @@ pub struct RealTracking {
 
 impl Experiment for RealTracking {
     const NAME: &'static str = "real-tracking";
+    type Args = ExperimentArgs;
     type Config = Config;
     type Point = RealPoint;
     type Record = Record;
@@ -105,7 +106,7 @@ impl Experiment for RealTracking {
             particles: particles.clone(),
             training_scans,
             params: experiment_params(Algorithm::Mcl, particles[0], training_scans),
-            data: crate::datasets::data_dir(None).display().to_string(),
+            data: crate::datasets::data_source().label(),
             quick: args.quick,
             seed: args.seed,
         };

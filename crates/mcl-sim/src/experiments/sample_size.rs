@@ -6,14 +6,14 @@
 //! level every particle count and algorithm sees the same simulated worlds.
 
 use super::common::ExperimentArgs;
-use super::harness::{Csv, Experiment, Report, fmt};
 use super::kidnap::{Curve, per_step};
 use super::labels::algorithm_label;
-use crate::plot::{LineChart, Series};
-use crate::runner::{Point, Results, point_hash};
-use crate::stats::Summary;
 use anyhow::Result;
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
+use mcl_harness::experiment::{Csv, Experiment, Report, fmt};
+use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::runner::{Point, Results, point_hash};
+use mcl_harness::stats::Summary;
 use mcl_scenarios::landmark::LandmarkConfig;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -64,6 +64,7 @@ pub struct SampleSize {
 
 impl Experiment for SampleSize {
     const NAME: &'static str = "sample-size";
+    type Args = ExperimentArgs;
     type Config = Config;
     type Point = SizePoint;
     type Record = Curve;

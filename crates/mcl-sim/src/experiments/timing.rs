@@ -26,17 +26,17 @@
 //! average at the start and the end is written into the summary and the manifest.
 
 use super::common::ExperimentArgs;
-use super::harness::{Check, Csv, Experiment, Report, fmt};
 use super::labels::algorithm_label;
-use crate::plot::{LineChart, Series};
-use crate::runner::{Point, Results, point_hash};
-use crate::stats::median;
 use anyhow::{Context, Result, bail};
 use mcl_filter::{
     Algorithm, BackwardMotion, DualSampler, Either, FilterParams, MotionDensity, ParticleFilter, Proposal, SensorModel,
     StepContext, StepReport, UniformBox, seeded_for,
 };
 use mcl_geometry::{Point2, PoseBox};
+use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
+use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::runner::{Point, Results, point_hash};
+use mcl_harness::stats::median;
 use mcl_motion::OdometryModel;
 use mcl_scenarios::landmark::{self, LandmarkConfig};
 use mcl_scenarios::map_world::{RunWorld, StartKind, odometry_model};
@@ -179,7 +179,7 @@ pub struct Row {
     updates: usize,
     update_us_median: f64,
     update_us_mean: f64,
-    #[serde(with = "crate::output::float")]
+    #[serde(with = "mcl_harness::journal::float")]
     tree_build_share: f64,
     predict_us: f64,
     correct_us: f64,
@@ -275,6 +275,7 @@ pub struct Timing {
 
 impl Experiment for Timing {
     const NAME: &'static str = "timing";
+    type Args = ExperimentArgs;
     type Config = Config;
     type Point = TimingPoint;
     type Record = Vec<Row>;
@@ -851,11 +852,11 @@ mod tests {
     fn shards_are_refused_before_any_work() {
         let args = ExperimentArgs {
             quick: true,
-            shard: Some(crate::runner::Shard { index: 0, count: 2 }),
+            shard: Some(mcl_harness::runner::Shard { index: 0, count: 2 }),
             out: Some(std::env::temp_dir().join(format!("mcl-timing-shard-{}", std::process::id()))),
             ..Default::default()
         };
-        let err = super::super::harness::run::<Timing>(&args).unwrap_err().to_string();
+        let err = mcl_harness::run::<Timing>(&args, &args.settings("timing")).unwrap_err().to_string();
         assert!(err.contains("--shard"), "{err}");
     }
 

@@ -1,7 +1,7 @@
 //! Figures in the style of the article's: labelled axes with units, one line per algorithm, 95% confidence bars
 //! and a legend, rendered to PNG and SVG without system fonts (DejaVu Sans is embedded).
 
-use crate::output::atomic_write;
+use crate::journal::atomic_write;
 use anyhow::{Context, Result};
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::element::ErrorBar;

@@ -4,12 +4,11 @@
 //! ([`Experiment::plan`]), optionally **prepares** (trains samplers, tunes baselines on separate seeds,
 //! [`Experiment::prepare`]), **runs** one point once into a serde record ([`Experiment::run`]), and **reports** the
 //! records of all runs as CSV, figures and a summary ([`Experiment::report`]). [`run`] does the rest, once for
-//! every experiment: it checks the flags, sets the thread count, guards the output folder against mixing
-//! configurations, executes the runs (seeded, parallel, journalled, resumable, shardable: [`crate::runner`]),
-//! writes the manifest and prints the summary.
+//! every experiment: it sets the thread count, guards the output folder against mixing configurations, executes
+//! the runs (seeded, parallel, journalled, resumable, shardable: [`crate::runner`]), writes the manifest and
+//! prints the summary.
 
-use super::common::{ExperimentArgs, init_threads, prepare_out_dir};
-use crate::output::atomic_write;
+use crate::journal::atomic_write;
 use crate::plot::LineChart;
 use crate::runner::{self, Execution, Manifest, Point, Results, Shard, Stopwatch};
 use anyhow::{Context, Result, bail};
@@ -18,10 +17,29 @@ use serde::de::DeserializeOwned;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// One experiment of `mcl experiment NAME`.
+/// How one invocation runs an experiment: where it writes, whether it starts afresh, which shard it runs.
+#[derive(Clone, Debug, Default)]
+pub struct Settings {
+    /// The output folder.
+    pub out: PathBuf,
+    /// Discard the runs of an earlier invocation in the folder instead of resuming from them.
+    pub fresh: bool,
+    /// Run only one shard of the runs.
+    pub shard: Option<Shard>,
+    /// Worker threads of the global pool (`None`: one per core).
+    pub threads: Option<usize>,
+    /// The master seed, recorded in the manifest.
+    pub seed: u64,
+    /// The git revision of the program, recorded in the manifest.
+    pub revision: &'static str,
+}
+
+/// One experiment.
 pub trait Experiment: Sized + Sync {
     /// The name on the command line and of the output folder.
     const NAME: &'static str;
+    /// The flags it is planned from.
+    type Args;
     /// Everything the runs depend on: recorded in `runs/config.json` (a resumed run must match it) and in the
     /// manifest.
     type Config: Serialize;
@@ -31,7 +49,7 @@ pub trait Experiment: Sized + Sync {
     type Record: Serialize + DeserializeOwned + Send;
 
     /// Plans the experiment from the flags (no runs yet).
-    fn plan(args: &ExperimentArgs) -> Result<Self>;
+    fn plan(args: &Self::Args) -> Result<Self>;
 
     /// The configuration.
     fn config(&self) -> &Self::Config;
@@ -65,18 +83,17 @@ pub trait Experiment: Sized + Sync {
 }
 
 /// Runs an experiment end to end (module documentation).
-pub fn run<E: Experiment>(args: &ExperimentArgs) -> Result<()> {
-    args.validate()?;
-    init_threads(args.threads);
+pub fn run<E: Experiment>(args: &E::Args, settings: &Settings) -> Result<()> {
+    init_threads(settings.threads);
     let clock = Stopwatch::start();
     let measures = E::MEASURES_TIME;
-    if measures && args.shard.is_some() {
+    if measures && settings.shard.is_some() {
         bail!("{} measures time on this machine; its results cannot be split across processes (drop --shard)", E::NAME);
     }
     let mut experiment = E::plan(args)?;
-    let dir = args.out_dir(E::NAME);
-    prepare_out_dir(&dir, experiment.config(), args.fresh || measures)?;
-    let shard = args.shard;
+    let dir = settings.out.clone();
+    prepare_out_dir(&dir, experiment.config(), settings.fresh || measures)?;
+    let shard = settings.shard;
     let stage = Stage { dir: &dir, shard, name: E::NAME };
     if !experiment.prepare(&stage)? {
         eprintln!(
@@ -100,10 +117,10 @@ pub fn run<E: Experiment>(args: &ExperimentArgs) -> Result<()> {
     let manifest = Manifest {
         experiment: E::NAME.to_string(),
         version: env!("CARGO_PKG_VERSION"),
-        git_revision: runner::git_revision(),
+        git_revision: settings.revision,
         command_line: std::env::args().collect(),
         config: (experiment.config(), experiment.manifest_extra()),
-        seed: args.seed,
+        seed: settings.seed,
         runs: points.iter().map(|p| experiment.runs(p)).max().unwrap_or(0),
         points: points.iter().map(Point::key).collect(),
         machine: runner::Machine::current(),
@@ -139,6 +156,33 @@ impl Stage<'_> {
     /// Where trained samplers and other cached inputs of the experiment live: `cache/` beside the output folders.
     pub fn cache_dir(&self) -> PathBuf {
         cache_dir_of(self.dir)
+    }
+}
+
+/// Configures the global thread pool once (later calls keep the first setting).
+pub fn init_threads(threads: Option<usize>) {
+    if let Some(n) = threads {
+        let _ = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
+    }
+}
+
+/// Prepares the output folder: with `fresh` removes an earlier run's journal; otherwise refuses to resume from
+/// runs made with a different configuration (`runs/config.json` records the configuration the runs depend on).
+pub fn prepare_out_dir<C: Serialize>(dir: &Path, config: &C, fresh: bool) -> Result<()> {
+    let runs = dir.join("runs");
+    if fresh && runs.exists() {
+        std::fs::remove_dir_all(&runs).with_context(|| format!("removing {}", runs.display()))?;
+    }
+    std::fs::create_dir_all(&runs).with_context(|| format!("creating {}", runs.display()))?;
+    let path = runs.join("config.json");
+    let json = serde_json::to_string_pretty(config)?;
+    match std::fs::read_to_string(&path) {
+        Ok(old) if old == json => Ok(()),
+        Ok(_) => bail!(
+            "{} holds runs of a different configuration; use --fresh to discard them or --out for another folder",
+            dir.display()
+        ),
+        Err(_) => atomic_write(&path, json.as_bytes()).with_context(|| format!("writing {}", path.display())),
     }
 }
 

@@ -5,7 +5,7 @@
 //! whatever process, thread or order executes it. Runs can be split across processes with `--shard K/N` (run
 //! indices congruent to K modulo N); the journals of all shards merge when their folders are combined.
 
-use crate::output::{Journal, RunRecord, RunTable, atomic_write};
+use crate::journal::{Journal, RunRecord, RunTable, atomic_write};
 use crate::progress::Progress;
 use anyhow::{Context, Result, anyhow, bail};
 use rayon::prelude::*;
@@ -210,10 +210,10 @@ fn collect<P: Point, R: DeserializeOwned>(
 pub struct Manifest<C: Serialize> {
     /// Experiment name.
     pub experiment: String,
-    /// Version of `mcl-sim`.
+    /// Version of the harness.
     pub version: &'static str,
-    /// `git rev-parse HEAD` of the working directory (with `-dirty` when it has changes), or `unknown`.
-    pub git_revision: String,
+    /// The git revision of the program that made the runs (with `-dirty` when it had changes), or `unknown`.
+    pub git_revision: &'static str,
     /// The command line.
     pub command_line: Vec<String>,
     /// The full configuration of the experiment, scenario and filters.
@@ -266,25 +266,6 @@ impl Machine {
             threads: rayon::current_num_threads(),
             cpu,
         }
-    }
-}
-
-/// The git revision of the current directory, `-dirty` if it has uncommitted changes, or `unknown`.
-pub fn git_revision() -> String {
-    let run = |args: &[&str]| {
-        std::process::Command::new("git")
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match run(&["rev-parse", "HEAD"]) {
-        Some(rev) if !rev.is_empty() => {
-            let dirty = run(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
-            if dirty { format!("{rev}-dirty") } else { rev }
-        }
-        _ => "unknown".to_string(),
     }
 }
 
