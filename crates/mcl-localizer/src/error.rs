@@ -8,11 +8,13 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum Error {
     /// An input file is malformed or does not fit (no scans, unknown format, no data line): the message says where.
-    #[error("{path}: {message}")]
+    #[error("{}{}: {message}", path.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
     Input {
         /// The file.
         path: PathBuf,
-        /// What is wrong, with the line where known (`12: cannot tell the log format from ...`).
+        /// The line (1-based) the problem is on, where one line is to blame.
+        line: Option<usize>,
+        /// What is wrong.
         message: String,
     },
     /// A file could not be opened or read.
@@ -66,6 +68,11 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 impl Error {
     /// An [`Error::Input`] about `path`.
     pub fn input(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
-        Error::Input { path: path.into(), message: message.into() }
+        Error::Input { path: path.into(), line: None, message: message.into() }
+    }
+
+    /// An [`Error::Input`] about line `line` (1-based) of `path`; it prints as `path:line: message`.
+    pub fn input_at(path: impl Into<PathBuf>, line: usize, message: impl Into<String>) -> Self {
+        Error::Input { path: path.into(), line: Some(line), message: message.into() }
     }
 }

@@ -94,12 +94,12 @@ pub fn sniff_log_format(path: &Path) -> Result<LogFormat> {
         if CARMEN_MESSAGES.contains(&first) {
             return Ok(LogFormat::Carmen);
         }
-        return Err(Error::input(
+        return Err(Error::input_at(
             path,
+            i + 1,
             format!(
-                "{}: cannot tell the log format from `{}` (expected a CARMEN message such as FLASER or ODOM, or a \
+                "cannot tell the log format from `{}` (expected a CARMEN message such as FLASER or ODOM, or a \
                  CMU O/L record); give --format",
-                i + 1,
                 first.chars().take(40).collect::<String>()
             ),
         ));
