@@ -1,5 +1,7 @@
 //! Figures in the style of the article's: labelled axes with units, one line per algorithm, 95% confidence bars
-//! and a legend, rendered to PNG and SVG without system fonts (DejaVu Sans is embedded).
+//! (clipped at zero for non-negative values), a legend that draws each line as it is drawn (thick, dashed), a note
+//! under the plot saying what the bars are and over how many runs, rendered to PNG and SVG without system fonts
+//! (DejaVu Sans is embedded).
 
 use crate::journal::atomic_write;
 use anyhow::{Context, Result};
@@ -52,6 +54,37 @@ pub struct LineChart {
     pub log_y: bool,
     /// Optional vertical marker (for example the kidnapping step).
     pub marker_x: Option<f64>,
+    /// A line under the plot: what the bars are and over how many runs (see [`bars_note`]); empty for none.
+    pub note: String,
+}
+
+/// The usual figure note: "bars: 95% confidence intervals of the mean (Student's t), n = … runs per point".
+pub fn bars_note(runs: usize) -> String {
+    format!("bars: 95% confidence intervals of the mean (Student's t), n = {runs} runs per point")
+}
+
+/// The lower end of a confidence bar: clipped at zero for a non-negative value (errors, times and counts cannot
+/// be negative), at 5% of the value on a logarithmic axis.
+fn bar_low(y: f64, ci: f64, log_y: bool) -> f64 {
+    if log_y {
+        (y - ci).max(y * 0.05)
+    } else if y >= 0.0 {
+        (y - ci).max(0.0)
+    } else {
+        y - ci
+    }
+}
+
+/// Tick labels: integers without decimals, other values with the digits they need (at most four).
+fn tick_label(v: f64) -> String {
+    if !v.is_finite() {
+        return String::new();
+    }
+    if (v - v.round()).abs() < 1e-9 * v.abs().max(1.0) {
+        return format!("{}", v.round() as i64);
+    }
+    let s = format!("{v:.4}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
 const PALETTE: [RGBColor; 8] = [
@@ -75,7 +108,7 @@ impl LineChart {
                     x = (x.0.min(px), x.1.max(px));
                 }
                 if py.is_finite() {
-                    let lo = if self.log_y { py } else { py - ci.max(0.0) };
+                    let lo = if self.log_y { py } else { bar_low(py, ci.max(0.0), false) };
                     y = (y.0.min(lo), y.1.max(py + ci.max(0.0)));
                 }
             }
@@ -130,12 +163,22 @@ impl LineChart {
     }
 
     fn draw_any<DB: DrawingBackend>(&self, root: &DrawingArea<DB, plotters::coord::Shift>) -> Result<()> {
+        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing chart: {e}");
+        root.fill(&WHITE).map_err(err)?;
+        let plot = if self.note.is_empty() {
+            root.clone()
+        } else {
+            let (_, height) = root.dim_in_pixel();
+            let (plot, note) = root.split_vertically(height.saturating_sub(26));
+            note.draw_text(&self.note, &(FONT, 13).into_font().color(&RGBColor(80, 80, 80)), (14, 4)).map_err(err)?;
+            plot
+        };
         let ((x0, x1), (y0, y1)) = self.ranges();
         match (self.log_x, self.log_y) {
-            (false, false) => self.draw(root, x0..x1, y0..y1),
-            (true, false) => self.draw(root, (x0..x1).log_scale(), y0..y1),
-            (false, true) => self.draw(root, x0..x1, (y0..y1).log_scale()),
-            (true, true) => self.draw(root, (x0..x1).log_scale(), (y0..y1).log_scale()),
+            (false, false) => self.draw(&plot, x0..x1, y0..y1),
+            (true, false) => self.draw(&plot, (x0..x1).log_scale(), y0..y1),
+            (false, true) => self.draw(&plot, x0..x1, (y0..y1).log_scale()),
+            (true, true) => self.draw(&plot, (x0..x1).log_scale(), (y0..y1).log_scale()),
         }
     }
 
@@ -148,7 +191,6 @@ impl LineChart {
         Y::CoordDescType: ValueFormatter<f64>,
     {
         let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing chart: {e}");
-        root.fill(&WHITE).map_err(err)?;
         let mut chart = ChartBuilder::on(root)
             .caption(&self.title, (FONT, 22).into_font())
             .margin(14)
@@ -164,6 +206,8 @@ impl LineChart {
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 16))
             .light_line_style(RGBColor(235, 235, 235))
+            .x_label_formatter(&|v| tick_label(*v))
+            .y_label_formatter(&|v| tick_label(*v))
             .draw()
             .map_err(err)?;
         if let Some(mx) = self.marker_x {
@@ -184,15 +228,19 @@ impl LineChart {
             } else {
                 chart.draw_series(LineSeries::new(pts.clone(), style)).map_err(err)?
             };
-            anno.label(&s.name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(width)));
+            // The legend draws the line as the plot does: two segments, with a gap between them when dashed.
+            let gap = if s.dashed { 4 } else { 0 };
+            anno.label(&s.name).legend(move |(x, y)| {
+                EmptyElement::at((x, y))
+                    + PathElement::new(vec![(0, 0), (8, 0)], color.stroke_width(width))
+                    + PathElement::new(vec![(8 + gap, 0), (20, 0)], color.stroke_width(width))
+            });
             let bars: Vec<_> = s
                 .points
                 .iter()
                 .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2 > 0.0)
                 .map(|&(x, y, ci)| {
-                    let lo = if self.log_y { (y - ci).max(y * 0.05) } else { y - ci };
-                    ErrorBar::new_vertical(x, lo, y, y + ci, color.stroke_width(1), 6)
+                    ErrorBar::new_vertical(x, bar_low(y, ci, self.log_y), y, y + ci, color.stroke_width(1), 6)
                 })
                 .collect();
             chart.draw_series(bars).map_err(err)?;
@@ -239,6 +287,7 @@ mod tests {
                 log_x,
                 log_y,
                 marker_x: Some(5.0),
+                note: bars_note(7),
             };
             let png = dir.join("c.png");
             chart.save_png(&png, 640, 480).unwrap();
@@ -250,6 +299,19 @@ mod tests {
             chart.save_svg(&svg, 640, 480).unwrap();
             let text = std::fs::read_to_string(&svg).unwrap();
             assert!(text.contains("<svg") && text.contains("noise [%]"));
+            assert!(text.contains("n = 7 runs per point"), "the note is drawn");
         }
+    }
+
+    #[test]
+    fn ticks_and_bars() {
+        assert_eq!(tick_label(100.0), "100");
+        assert_eq!(tick_label(-20.0), "-20");
+        assert_eq!(tick_label(0.25), "0.25");
+        assert_eq!(tick_label(1.0 / 3.0), "0.3333");
+        assert_eq!(bar_low(3.0, 5.0, false), 0.0);
+        assert_eq!(bar_low(-3.0, 5.0, false), -8.0);
+        assert_eq!(bar_low(10.0, 2.0, false), 8.0);
+        assert!((bar_low(10.0, 20.0, true) - 0.5).abs() < 1e-12);
     }
 }

@@ -6,9 +6,10 @@
 //! perturbed by independent Gaussian noise, and the noisy motion `m̂ = (t̂ cos r̂1, t̂ sin r̂1, r̂1 + r̂2)` is applied
 //! to each particle: `x′ = x ⊕ m̂`.
 
-use crate::gauss::{Gaussian, log_add_exp, wrap_near};
+use crate::gauss::{Gaussian, wrap_near};
 use crate::params::OdometryParams;
 use mcl_filter::PosesMut;
+use mcl_filter::math::log_add_exp;
 use mcl_geometry::fastmath::sin_cos;
 use mcl_geometry::{Pose2, wrap_angle};
 use std::f64::consts::PI;

@@ -113,15 +113,6 @@ impl Gaussian {
     }
 }
 
-/// `ln(eᵃ + eᵇ)`, exact when either is −∞; the smaller term is dropped when it is below e^−40 of the larger.
-#[inline]
-pub(crate) fn log_add_exp(a: f64, b: f64) -> f64 {
-    let (hi, lo) = if a >= b { (a, b) } else { (b, a) };
-    let diff = lo - hi;
-    // NaN (from ∞ − ∞ when both are −∞) and negligible terms fall through to `hi`.
-    if diff >= NEGLIGIBLE_LOG_RATIO { hi + diff.exp().ln_1p() } else { hi }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,13 +145,6 @@ mod tests {
         let g = Gaussian::new(0.1, 0.7);
         assert!(g.log_density_wrapped(f64::NAN).is_nan());
         assert!(g.log_density_wrapped(f64::INFINITY).is_nan());
-    }
-
-    #[test]
-    fn log_add_exp_is_stable() {
-        assert!((log_add_exp(-1000.0, -1000.0) - (-1000.0 + 2f64.ln())).abs() < 1e-12);
-        assert_eq!(log_add_exp(f64::NEG_INFINITY, f64::NEG_INFINITY), f64::NEG_INFINITY);
-        assert_eq!(log_add_exp(f64::NEG_INFINITY, 1.5), 1.5);
     }
 
     #[test]

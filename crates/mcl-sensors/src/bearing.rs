@@ -24,6 +24,7 @@
 //! range of it, and the heading that puts the landmark at the reported bearing plus noise truncated to the field of
 //! view. Its density is known in closed form, so the filter can weight its samples by `p(o | x) / q̄(x)`.
 
+use mcl_filter::math::normal_cdf;
 use mcl_filter::{DualSampler, Poses, Rng, SensorModel};
 use mcl_geometry::{Point2, Pose2, fastmath, wrap_angle};
 use rand::RngExt;
@@ -440,29 +441,6 @@ impl BearingDualSampler {
     }
 }
 
-/// Standard normal CDF, through [`erfc`].
-fn normal_cdf(z: f64) -> f64 {
-    0.5 * erfc(-z / std::f64::consts::SQRT_2)
-}
-
-/// Complementary error function, relative accuracy about 1.2e-7 everywhere (Numerical Recipes' Chebyshev fit),
-/// ample for the truncation mass of a Gaussian.
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t
-        * (-z * z - 1.265_512_23
-            + t * (1.000_023_68
-                + t * (0.374_091_96
-                    + t * (0.096_784_18
-                        + t * (-0.186_288_06
-                            + t * (0.278_868_07
-                                + t * (-1.135_203_98
-                                    + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-            .exp();
-    if x >= 0.0 { r } else { 2.0 - r }
-}
-
 impl DualSampler for BearingDualSampler {
     type Reading = BearingReading;
     type Prepared = PreparedDual;
@@ -570,16 +548,6 @@ mod tests {
             "{} vs {brute}",
             r.disc_intersection_area(c, rad)
         );
-    }
-
-    #[test]
-    fn erfc_matches_known_values() {
-        for (x, v) in
-            [(0.0, 1.0), (0.5, 0.479_500_122_186_953_5), (1.0, 0.157_299_207_050_285_1), (-1.0, 1.842_700_792_949_715)]
-        {
-            assert!((erfc(x) - v).abs() < 2e-7, "erfc({x}) = {} expected {v}", erfc(x));
-        }
-        assert!((normal_cdf(1.644_853_627) - 0.95).abs() < 1e-7);
     }
 
     #[test]

@@ -35,6 +35,7 @@
 //! and `π(o) = Σ_c p(o | c) / n_cells` ([`CeilingDualSampler::log_evidence`]), so that `q̄ = p(o | x) / π(o)`
 //! normalised over `S`.
 
+use mcl_filter::math::normal_cdf;
 use mcl_filter::{DualSampler, Poses, Rng, SensorModel};
 use mcl_geometry::{Grid, GridGeometry, OccupancyGrid, Point2, Pose2};
 use rand::RngExt;
@@ -432,27 +433,6 @@ impl DualSampler for CeilingDualSampler {
     }
 }
 
-/// Standard normal CDF, through [`erfc`].
-fn normal_cdf(z: f64) -> f64 {
-    0.5 * erfc(-z / std::f64::consts::SQRT_2)
-}
-
-/// Complementary error function, relative accuracy about 1.2e-7 everywhere (the Chebyshev fit of Numerical Recipes,
-/// §6.2), ample for the truncation mass of a Gaussian.
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let poly = -z * z - 1.265_512_23
-        + t * (1.000_023_68
-            + t * (0.374_091_96
-                + t * (0.096_784_18
-                    + t * (-0.186_288_06
-                        + t * (0.278_868_07
-                            + t * (-1.135_203_98 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
-    let r = t * poly.exp();
-    if x >= 0.0 { r } else { 2.0 - r }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -497,15 +477,6 @@ mod tests {
         let cam = CeilingParams::default().validate(m).unwrap();
         assert!(cam.check_reading(&CeilingReading { brightness: 1.2 }).is_err());
         assert!(cam.check_reading(&CeilingReading { brightness: 0.2 }).is_ok());
-    }
-
-    #[test]
-    fn erfc_matches_known_values() {
-        for (x, v) in
-            [(0.0, 1.0), (0.5, 0.479_500_122_186_953_5), (1.0, 0.157_299_207_050_285_1), (-2.0, 1.995_322_265)]
-        {
-            assert!((erfc(x) - v).abs() < 2e-7, "erfc({x}) = {} expected {v}", erfc(x));
-        }
     }
 
     #[test]

@@ -19,7 +19,8 @@
 //! The maximum range R and the band width w are not fitted. Iteration stops when the mean log-likelihood per
 //! reading improves by less than `tolerance`, or after `max_iterations`.
 
-use crate::mixture::{Mixture, MixtureParams, SensorParamsError, upper_normal_tail};
+use crate::mixture::{Mixture, MixtureParams, SensorParamsError};
+use mcl_filter::math::normal_upper_tail;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -189,7 +190,7 @@ fn fit_sigma(data: &[BeamSample], resp: &[f64], previous: f64, max_range: f64, m
         let edge = 8.5 * sigma;
         for (s, &e) in data.iter().zip(resp) {
             if e > 0.0 && (s.g <= edge || s.g >= max_range - edge) {
-                let mass = 1.0 - upper_normal_tail(s.g / sigma) - upper_normal_tail((max_range - s.g) / sigma);
+                let mass = 1.0 - normal_upper_tail(s.g / sigma) - normal_upper_tail((max_range - s.g) / sigma);
                 q -= e * mass.max(f64::MIN_POSITIVE).ln();
             }
         }

@@ -34,11 +34,12 @@
 //! precomputed for every table code ([`Mixture::expected_range_factors`],
 //! [`Mixture::log_density_block_factored`]), leaving one exponential and one logarithm per beam.
 
+use mcl_filter::math::normal_upper_tail;
 use mcl_geometry::RangeTableError;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
-use std::f64::consts::{SQRT_2, TAU};
+use std::f64::consts::TAU;
 use thiserror::Error;
 
 /// The shortest support of the short-reading component, metres (see the module documentation).
@@ -255,8 +256,8 @@ impl Mixture {
         if g > s && g < self.max_range - s {
             return 1.0;
         }
-        let lo = upper_normal_tail(g * self.inv_sigma);
-        let hi = upper_normal_tail((self.max_range - g) * self.inv_sigma);
+        let lo = normal_upper_tail(g * self.inv_sigma);
+        let hi = normal_upper_tail((self.max_range - g) * self.inv_sigma);
         1.0 / (1.0 - lo - hi).max(f64::MIN_POSITIVE)
     }
 
@@ -666,40 +667,12 @@ mod fast32 {
                     l = l.max((f64::from(super::ln(y)) - exact).abs() / exact.abs().max(1.0));
                 }
                 let t = 6.0 * i as f32 / 100_000.0;
-                q = q.max((f64::from(super::upper_tail(t)) - crate::mixture::upper_normal_tail(f64::from(t))).abs());
+                q = q.max((f64::from(super::upper_tail(t)) - mcl_filter::math::normal_upper_tail(f64::from(t))).abs());
             }
             // The tail's bound covers A&S's 1.5e-7 on erfc, f32 rounding and the reference's own 1.2e-7 relative error.
             assert!(e < 3e-7 && l < 3e-7 && q < 5e-7, "{e} {l} {q}");
         }
     }
-}
-
-/// The upper tail `Q(t) = P(N(0, 1) > t) = erfc(t / √2) / 2` of the standard normal distribution.
-#[inline]
-pub fn upper_normal_tail(t: f64) -> f64 {
-    0.5 * erfc(t / SQRT_2)
-}
-
-/// The standard normal CDF `Φ(t)`.
-#[inline]
-pub fn normal_cdf(t: f64) -> f64 {
-    0.5 * erfc(-t / SQRT_2)
-}
-
-/// The complementary error function with relative error below 1.2e-7 everywhere: the Chebyshev fit of Numerical
-/// Recipes (Press et al., 2nd ed., §6.2, `erfcc`).
-pub fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let poly = -z * z - 1.265_512_23
-        + t * (1.000_023_68
-            + t * (0.374_091_96
-                + t * (0.096_784_18
-                    + t * (-0.186_288_06
-                        + t * (0.278_868_07
-                            + t * (-1.135_203_98 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
-    let r = t * poly.exp();
-    if x >= 0.0 { r } else { 2.0 - r }
 }
 
 #[cfg(test)]
@@ -716,20 +689,6 @@ mod tests {
             lambda_short: 0.5,
             max_range_width: 0.1,
         }
-    }
-
-    #[test]
-    fn erfc_matches_reference_values() {
-        for (x, v) in [
-            (0.0, 1.0),
-            (0.5, 0.479_500_122_186_953_5),
-            (1.0, 0.157_299_207_050_285_1),
-            (2.0, 0.004_677_734_981_047_266),
-            (-1.0, 1.842_700_792_949_715),
-        ] {
-            assert!((erfc(x) - v).abs() <= 1.2e-7 * v, "erfc({x}) = {} expected {v}", erfc(x));
-        }
-        assert!((normal_cdf(1.959_963_985) - 0.975).abs() < 1e-7);
     }
 
     #[test]

@@ -92,6 +92,7 @@ pub use params::{
 pub use report::{Recovery, StepError, StepReport, StepTiming, UsedWeighting};
 
 use crate::kld::{BinSet, kld_bound};
+use crate::math::log_add_exp;
 use crate::model::{DualSampler, MotionModel, Proposal, SensorModel};
 use crate::particles::{ParticleSet, PosesMut};
 use crate::pipeline::{self, Workspace, for_each_chunk};
@@ -947,17 +948,6 @@ fn binomial(rng: &mut Rng, n: usize, p: f64) -> usize {
         return n;
     }
     Binomial::new(n as u64, p).map_or(0, |b| b.sample(rng) as usize)
-}
-
-fn log_add_exp(a: f64, b: f64) -> f64 {
-    if a == f64::NEG_INFINITY {
-        return b;
-    }
-    if b == f64::NEG_INFINITY {
-        return a;
-    }
-    let m = a.max(b);
-    m + ((a - m).exp() + (b - m).exp()).ln()
 }
 
 #[inline]

@@ -318,6 +318,10 @@ impl GridVsMcl {
             log_x: true,
             log_y: false,
             marker_x: None,
+            note: format!(
+                "bars: 95% confidence intervals of the mean (Student's t), n = {} runs per grid point, {} per MCL point",
+                self.config.grid_runs, self.config.mcl_runs
+            ),
         }
     }
 

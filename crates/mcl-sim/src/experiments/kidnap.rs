@@ -348,6 +348,10 @@ impl<K: KidnapKind> KidnapExperiment<K> {
             log_x: false,
             log_y: false,
             marker_x: Some((self.setup.kidnap_after as f64 + 0.5) * dt),
+            note: format!(
+                "mean over n = {} runs per curve; dotted line: the kidnapping; confidence intervals are in the CSV",
+                self.runs
+            ),
         }
     }
 

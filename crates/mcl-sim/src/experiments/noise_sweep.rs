@@ -11,7 +11,7 @@ use super::labels::algorithm_label;
 use anyhow::{Result, anyhow};
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
 use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
-use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::plot::{LineChart, Series, bars_note};
 use mcl_harness::runner::{Point, Results, point_hash};
 use mcl_harness::stats::{Summary, summarize};
 use mcl_scenarios::landmark::LandmarkConfig;
@@ -233,7 +233,8 @@ impl<'a> Table<'a> {
         csv
     }
 
-    fn chart(&self, title: &str, selected: &[&Line]) -> LineChart {
+    /// The chart of `selected`, the lines for which `thick` holds drawn thick.
+    fn chart(&self, title: &str, selected: &[&Line], thick: &dyn Fn(&Line) -> bool) -> LineChart {
         let series = selected
             .iter()
             .map(|line| Series {
@@ -244,7 +245,7 @@ impl<'a> Table<'a> {
                     .iter()
                     .filter_map(|&p| self.get(line, p).map(|s| (p * 100.0, s.mean, s.ci95)))
                     .collect(),
-                thick: line.algorithm == Algorithm::Mixture && line.model_noise.is_none(),
+                thick: thick(line),
                 dashed: line.model_noise.is_some(),
             })
             .collect();
@@ -256,26 +257,32 @@ impl<'a> Table<'a> {
             log_x: false,
             log_y: false,
             marker_x: None,
+            note: bars_note(self.config.runs),
         }
     }
 
     fn figures(&self, out: &mut Report) -> Result<()> {
         let lines: Vec<&Line> = self.config.lines.iter().collect();
-        out.figure(None, &self.chart("Error against sensor noise (landmark scenario)", &lines), (900, 600))?;
+        let mixture = |l: &Line| l.algorithm == Algorithm::Mixture && l.model_noise.is_none();
+        let title = "Error against sensor noise (landmark scenario)";
+        out.figure(None, &self.chart(title, &lines, &mixture), (900, 600))?;
         let pick = |f: &dyn Fn(&Line) -> bool| lines.iter().copied().filter(|l| f(l)).collect::<Vec<_>>();
-        let figures: [(&str, &str, Vec<&Line>); 4] = [
-            ("fig10", "Fig. 10: MCL", pick(&|l| l.algorithm == Algorithm::Mcl && l.particles == 1000)),
-            ("fig12", "Fig. 12: dual MCL", pick(&|l| l.algorithm == Algorithm::Dual)),
+        // Fig. 13's caption: the thick line is the second approach, the thin line the third.
+        let second = |l: &Line| l.algorithm == Algorithm::Mixture2;
+        let figures: [(&str, &str, Vec<&Line>, &dyn Fn(&Line) -> bool); 4] = [
+            ("fig10", "Fig. 10: MCL", pick(&|l| l.algorithm == Algorithm::Mcl && l.particles == 1000), &mixture),
+            ("fig12", "Fig. 12: dual MCL", pick(&|l| l.algorithm == Algorithm::Dual), &mixture),
             (
                 "fig13",
-                "Fig. 13: Mixture-MCL, approaches 3 (thick) and 2",
+                "Fig. 13: Mixture-MCL, approaches 2 (thick) and 3",
                 pick(&|l| matches!(l.algorithm, Algorithm::Mixture | Algorithm::Mixture2) && l.particles == 1000),
+                &second,
             ),
-            ("fig15", "Fig. 15: MCL and Mixture-MCL with 50 samples", pick(&|l| l.particles == 50)),
+            ("fig15", "Fig. 15: MCL and Mixture-MCL with 50 samples", pick(&|l| l.particles == 50), &mixture),
         ];
-        for (file, title, selected) in figures {
+        for (file, title, selected, thick) in figures {
             if !selected.is_empty() {
-                out.png(file, &self.chart(title, &selected), (800, 550))?;
+                out.png(file, &self.chart(title, &selected, thick), (800, 550))?;
             }
         }
         Ok(())

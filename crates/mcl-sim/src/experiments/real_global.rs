@@ -276,6 +276,7 @@ fn convergence_chart(results: &Results<RealPoint, Record>, wean: bool) -> Option
         log_x: false,
         log_y: false,
         marker_x: None,
+        note: "one step per run that localised and stayed localised, at the time it first met the criterion".into(),
     })
 }
 

@@ -15,7 +15,7 @@ use super::real_data::{
 use anyhow::{Result, anyhow};
 use mcl_filter::{Algorithm, seeded_for};
 use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
-use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::plot::{LineChart, Series, bars_note};
 use mcl_harness::runner::{Results, point_hash};
 use mcl_harness::stats::{Summary, summarize};
 use mcl_localizer::localize::{Init, OdometryErrors, RunOptions};
@@ -210,6 +210,7 @@ impl RealKidnap {
             log_x: self.config.particles.len() > 2,
             log_y: false,
             marker_x: None,
+            note: bars_note(self.runs),
         }
     }
 

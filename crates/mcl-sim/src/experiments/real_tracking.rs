@@ -165,7 +165,7 @@ impl Experiment for RealTracking {
         out.csv(None, &csv(&rows))?;
         for (k, name) in DATASETS.iter().enumerate() {
             let suffix = (k > 0).then_some(*name);
-            out.figure(suffix, &chart(name, results), (900, 600))?;
+            out.figure(suffix, &chart(name, results, self.runs), (900, 600))?;
         }
         out.summary(&self.markdown(&rows));
         out.checks("Acceptance targets", &checks(&rows, self.runs));
@@ -254,7 +254,7 @@ fn csv(rows: &[Row]) -> Csv {
 }
 
 /// The position error of the first run of each point against time, for one dataset.
-fn chart(dataset: &str, results: &Results<RealPoint, Record>) -> LineChart {
+fn chart(dataset: &str, results: &Results<RealPoint, Record>, runs: usize) -> LineChart {
     let series = results
         .iter()
         .filter(|(p, _)| p.dataset == dataset)
@@ -276,6 +276,7 @@ fn chart(dataset: &str, results: &Results<RealPoint, Record>) -> LineChart {
         log_x: false,
         log_y: false,
         marker_x: None,
+        note: format!("run 0 of n = {} per curve, no bars (the table gives the mean and spread over all runs)", runs),
     }
 }
 

@@ -11,7 +11,7 @@ use super::labels::algorithm_label;
 use anyhow::Result;
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
 use mcl_harness::experiment::{Csv, Experiment, Report, fmt};
-use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::plot::{LineChart, Series, bars_note};
 use mcl_harness::runner::{Point, Results, point_hash};
 use mcl_harness::stats::Summary;
 use mcl_scenarios::landmark::LandmarkConfig;
@@ -140,7 +140,7 @@ impl Experiment for SampleSize {
         }
         out.csv(None, &csv)?;
         out.figure(None, &self.against_m(&curves), (900, 600))?;
-        if let Some(fig5) = fig5(&curves) {
+        if let Some(fig5) = fig5(&curves, self.runs) {
             out.png("fig5", &fig5, (900, 600))?;
         }
         out.summary(&self.markdown(&curves));
@@ -155,7 +155,7 @@ fn last(curves: &[(SizePoint, Vec<Summary>)], a: Algorithm, m: usize, noise: f64
 }
 
 /// Fig. 5: MCL's error against the number of steps at 20% noise, for three sample set sizes.
-fn fig5(curves: &[(SizePoint, Vec<Summary>)]) -> Option<LineChart> {
+fn fig5(curves: &[(SizePoint, Vec<Summary>)], runs: usize) -> Option<LineChart> {
     let series: Vec<Series> = FIG5_PARTICLES
         .iter()
         .filter_map(|&m| {
@@ -177,6 +177,7 @@ fn fig5(curves: &[(SizePoint, Vec<Summary>)]) -> Option<LineChart> {
         log_x: false,
         log_y: false,
         marker_x: None,
+        note: bars_note(runs),
     })
 }
 
@@ -206,6 +207,7 @@ impl SampleSize {
             log_x: true,
             log_y: false,
             marker_x: None,
+            note: bars_note(self.runs),
         }
     }
 

@@ -686,6 +686,7 @@ fn chart(title: &str, y_label: &str, series: Vec<Series>, log_y: bool) -> Option
         log_x: true,
         log_y,
         marker_x: None,
+        note: "median over the timed updates of one process per point, one thread; no bars".into(),
     })
 }
 
