@@ -257,8 +257,138 @@ impl LineChart {
     }
 }
 
+/// How a legend entry of a picture is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mark {
+    /// A small dot (particles, scan end points).
+    Dot,
+    /// A disc (a pose).
+    Disc,
+    /// A line segment (a path).
+    Line,
+}
+
+/// What [`overlay`] draws over a picture: a legend in the top-left corner, a scale bar in the bottom-left corner
+/// and a stamp (step, time) in the top-right corner, each on a white box so it reads over any map.
+#[derive(Clone, Debug, Default)]
+pub struct Overlay {
+    /// Legend entries: label, colour, mark.
+    pub legend: Vec<(String, [u8; 3], Mark)>,
+    /// Pixels per metre of the picture (no scale bar when not positive or not finite).
+    pub pixels_per_metre: f64,
+    /// Text for the top-right corner (empty: none).
+    pub stamp: String,
+}
+
+/// The scale bar's length: the longest of 1, 2, 5 × 10ᵏ metres that fits in `max_px` pixels.
+fn scale_bar_metres(pixels_per_metre: f64, max_px: f64) -> Option<f64> {
+    if !(pixels_per_metre.is_finite() && pixels_per_metre > 0.0 && max_px >= 1.0) {
+        return None;
+    }
+    let max_m = max_px / pixels_per_metre;
+    let decade = 10f64.powf(max_m.log10().floor());
+    [5.0, 2.0, 1.0].into_iter().map(|f| f * decade).find(|&m| m <= max_m)
+}
+
+/// Draws `overlay` onto an RGB picture (`buf`: `width × height × 3` bytes, row-major), in place. Text uses the
+/// embedded font; the font grows with the picture (12 px up to 600 px wide, then proportionally).
+pub fn overlay(buf: &mut [u8], width: u32, height: u32, overlay: &Overlay) -> Result<()> {
+    if buf.len() != (width as usize) * (height as usize) * 3 {
+        anyhow::bail!("picture buffer of {} bytes for {width} × {height} pixels", buf.len());
+    }
+    if width < 120 || height < 80 {
+        // Too small for readable text: leave the picture as it is.
+        return Ok(());
+    }
+    register_fonts();
+    let root = BitMapBackend::with_buffer(buf, (width, height)).into_drawing_area();
+    let err = |e: DrawingAreaErrorKind<_>| anyhow::anyhow!("drawing the picture's legend: {e}");
+    let size = (12.0 * (f64::from(width) / 600.0).max(1.0)).round() as i32;
+    let font = (FONT, size).into_font().color(&BLACK);
+    let box_style = ShapeStyle { color: WHITE.mix(0.85), filled: true, stroke_width: 0 };
+    let frame = ShapeStyle { color: RGBColor(90, 90, 90).to_rgba(), filled: false, stroke_width: 1 };
+    let text_width = |t: &str| root.estimate_text_size(t, &font).map(|(w, _)| w as i32).unwrap_or(0);
+    let pad = size / 2;
+    if !overlay.legend.is_empty() {
+        let row = size + pad;
+        let widest = overlay.legend.iter().map(|(l, _, _)| text_width(l)).max().unwrap_or(0);
+        let (x0, y0) = (pad, pad);
+        let (x1, y1) = (x0 + 3 * pad + 2 * size + widest, y0 + pad + row * overlay.legend.len() as i32);
+        root.draw(&Rectangle::new([(x0, y0), (x1, y1)], box_style)).map_err(err)?;
+        root.draw(&Rectangle::new([(x0, y0), (x1, y1)], frame)).map_err(err)?;
+        for (k, (label, [r, g, b], mark)) in overlay.legend.iter().enumerate() {
+            let c = RGBColor(*r, *g, *b);
+            let (mx, my) = (x0 + pad + size, y0 + pad + row * k as i32 + size / 2);
+            match mark {
+                Mark::Dot => root.draw(&Circle::new((mx, my), (size / 6).max(2), c.filled())).map_err(err)?,
+                Mark::Disc => root.draw(&Circle::new((mx, my), (size / 3).max(3), c.filled())).map_err(err)?,
+                Mark::Line => root
+                    .draw(&PathElement::new(vec![(mx - size, my), (mx + size, my)], c.stroke_width(2)))
+                    .map_err(err)?,
+            }
+            root.draw_text(label, &font, (mx + size + pad, my - size / 2)).map_err(err)?;
+        }
+    }
+    let (w, h) = (width as i32, height as i32);
+    if let Some(metres) = scale_bar_metres(overlay.pixels_per_metre, f64::from(width) / 4.0) {
+        let px = (metres * overlay.pixels_per_metre).round() as i32;
+        let label = if metres >= 1.0 { format!("{metres:.0} m") } else { format!("{:.0} cm", metres * 100.0) };
+        let (x0, y1) = (pad, h - pad);
+        let y0 = y1 - 2 * size - 2 * pad;
+        let x1 = x0 + 2 * pad + px.max(text_width(&label));
+        root.draw(&Rectangle::new([(x0, y0), (x1, y1)], box_style)).map_err(err)?;
+        let bar_y = y1 - pad - size / 3;
+        root.draw(&Rectangle::new([(x0 + pad, bar_y - size / 4), (x0 + pad + px, bar_y)], BLACK.filled()))
+            .map_err(err)?;
+        root.draw_text(&label, &font, (x0 + pad, y0 + pad / 2)).map_err(err)?;
+    }
+    if !overlay.stamp.is_empty() {
+        let tw = text_width(&overlay.stamp);
+        let (x1, y0) = (w - pad, pad);
+        let x0 = x1 - tw - 2 * pad;
+        root.draw(&Rectangle::new([(x0, y0), (x1, y0 + size + pad)], box_style)).map_err(err)?;
+        root.draw_text(&overlay.stamp, &font, (x0 + pad, y0 + pad / 2)).map_err(err)?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn scale_bars_are_round_lengths_that_fit() {
+        assert_eq!(scale_bar_metres(20.0, 150.0), Some(5.0)); // 7.5 m fit: 5 m
+        assert_eq!(scale_bar_metres(20.0, 50.0), Some(2.0)); // 2.5 m fit: 2 m
+        assert_eq!(scale_bar_metres(200.0, 150.0), Some(0.5));
+        assert_eq!(scale_bar_metres(1.0, 150.0), Some(100.0));
+        assert_eq!(scale_bar_metres(0.0, 150.0), None);
+        assert_eq!(scale_bar_metres(f64::NAN, 150.0), None);
+    }
+
+    #[test]
+    fn overlays_draw_in_their_corners_and_leave_the_rest() {
+        let (w, h) = (400u32, 300u32);
+        let grey = 128u8;
+        let mut buf = vec![grey; (w * h * 3) as usize];
+        let o = Overlay {
+            legend: vec![("particles".into(), [220, 30, 30], Mark::Dot), ("path".into(), [240, 140, 0], Mark::Line)],
+            pixels_per_metre: 20.0,
+            stamp: "step 12".into(),
+        };
+        overlay(&mut buf, w, h, &o).unwrap();
+        let changed = |x0: u32, x1: u32, y0: u32, y1: u32| {
+            (y0..y1).any(|y| (x0..x1).any(|x| buf[((y * w + x) * 3) as usize] != grey))
+        };
+        assert!(changed(0, 120, 0, 60), "legend");
+        assert!(changed(0, 150, h - 50, h), "scale bar");
+        assert!(changed(w - 100, w, 0, 30), "stamp");
+        assert!(!changed(150, 300, 100, 200), "the middle stays untouched");
+        // The legend's particle dot is drawn in its colour.
+        assert!((0..60).any(|y| (0..60).any(|x| buf[((y * w + x) * 3) as usize..][..3] == [220, 30, 30])));
+        // A wrong buffer size is refused.
+        assert!(overlay(&mut buf[..10], w, h, &o).is_err());
+    }
+
     use super::*;
 
     #[test]

@@ -246,6 +246,8 @@ struct Pictures<'a> {
     updates: usize,
     path: Vec<Point2>,
     particles: Vec<Pose2>,
+    /// The first update's time, for the stamps.
+    first_time: Option<f64>,
     error: Option<anyhow::Error>,
 }
 
@@ -260,7 +262,17 @@ impl<'a> Pictures<'a> {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
         let every = args.render_every.unwrap_or((n_scans / 100).max(1));
-        Ok(Self { args, renderer, gif, every, updates: 0, path: Vec::new(), particles: Vec::new(), error: None })
+        Ok(Self {
+            args,
+            renderer,
+            gif,
+            every,
+            updates: 0,
+            path: Vec::new(),
+            particles: Vec::new(),
+            first_time: None,
+            error: None,
+        })
     }
 
     fn update(&mut self, v: &UpdateView<'_>) {
@@ -273,14 +285,17 @@ impl<'a> Pictures<'a> {
         }
         self.particles.clear();
         self.particles.extend(v.particles.poses().iter());
-        let img = r.draw(&Scene {
+        let t0 = *self.first_time.get_or_insert(v.timestamp);
+        let scene = Scene {
             particles: &self.particles,
             scan: Some((v.scan, v.estimate)),
             estimate: Some(v.estimate),
             path: &self.path,
+            stamp: format!("update {k}, scan {}, t = {:.1} s", v.scan_idx, v.timestamp - t0),
             ..Default::default()
-        });
+        };
         let result = (|| -> Result<()> {
+            let img = r.draw(&scene)?;
             if let Some(dir) = &self.args.render {
                 save_png(&img, &dir.join(format!("update-{k:05}-scan-{:05}.png", v.scan_idx)))?;
             }
@@ -693,6 +708,7 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     let path: Vec<Point2> = traj.poses().map(|p| p.position()).collect();
     let ref_path: Vec<Point2> =
         reference.as_ref().map(|r| r.poses().map(|p| p.position()).collect()).unwrap_or_default();
+    let t0 = traj.points[0].timestamp;
     let scene_at = |i: usize| {
         let p = traj.points[i];
         renderer.draw(&Scene {
@@ -701,11 +717,12 @@ pub fn render(args: &RenderArgs) -> Result<()> {
             reference: ref_at(p.timestamp),
             path: &path[..=i],
             reference_path: &ref_path,
+            stamp: format!("pose {} of {}, t = {:.1} s", i + 1, traj.len(), p.timestamp - t0),
             ..Default::default()
         })
     };
     if let Some(out) = &args.out {
-        save_png(&scene_at(traj.len() - 1), out)?;
+        save_png(&scene_at(traj.len() - 1)?, out)?;
         say!("wrote {}", out.display());
     }
     if let Some(g) = &args.gif {
@@ -716,7 +733,7 @@ pub fn render(args: &RenderArgs) -> Result<()> {
         let n = args.frames.min(traj.len());
         for k in 0..n {
             let i = if n == 1 { traj.len() - 1 } else { k * (traj.len() - 1) / (n - 1) };
-            w.push(&scene_at(i))?;
+            w.push(&scene_at(i)?)?;
         }
         let frames = w.frames();
         say!("wrote {} ({frames} frames)", w.finish()?.display());

@@ -1,7 +1,8 @@
 //! Pictures of a localisation run in the style of the article's Figs. 2, 6 and 9: the map (free space white,
 //! obstacles black, unknown grey), the particles (red), the scan drawn from the estimate (blue end points), the
 //! estimate (a green disc with a heading tick), the reference pose (magenta) and the path so far (orange); as PNG
-//! snapshots or as the frames of an animated GIF.
+//! snapshots or as the frames of an animated GIF. Each picture has a legend of what it shows, a scale bar and, when
+//! the caller gives one, a stamp with the step or time.
 //!
 //! The map is scaled so that its larger side is `max_size` pixels (cells are averaged when shrinking, repeated when
 //! growing); everything is drawn in the map's grid frame, so rotated map origins are handled.
@@ -11,6 +12,7 @@ use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, Rgb, RgbImage};
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2};
 use mcl_harness::journal::atomic_write;
+use mcl_harness::plot::{Mark, Overlay, overlay};
 use mcl_sensors::RangeScan;
 use std::path::{Path, PathBuf};
 
@@ -36,6 +38,8 @@ pub struct Scene<'a> {
     pub path: &'a [Point2],
     /// The reference path.
     pub reference_path: &'a [Point2],
+    /// Text for the picture's top-right corner (step, time; empty: none).
+    pub stamp: String,
 }
 
 /// Draws scenes over one map.
@@ -105,8 +109,30 @@ impl Renderer {
         (a.cos(), -a.sin())
     }
 
-    /// Draws one scene.
-    pub fn draw(&self, scene: &Scene<'_>) -> RgbImage {
+    /// Pixels per metre of the pictures.
+    pub fn pixels_per_metre(&self) -> f64 {
+        self.scale / self.geometry.resolution()
+    }
+
+    /// The legend of a scene: an entry for each thing it shows.
+    fn legend(scene: &Scene<'_>) -> Vec<(String, [u8; 3], Mark)> {
+        let mut legend = Vec::new();
+        let mut add = |shown: bool, label: &str, c: Rgb<u8>, mark: Mark| {
+            if shown {
+                legend.push((label.to_string(), c.0, mark));
+            }
+        };
+        add(!scene.particles.is_empty(), "particles", PARTICLE, Mark::Dot);
+        add(scene.scan.is_some(), "scan from the estimate", SCAN, Mark::Dot);
+        add(scene.estimate.is_some(), "estimate", ESTIMATE, Mark::Disc);
+        add(scene.reference.is_some(), "reference", REFERENCE, Mark::Disc);
+        add(scene.path.len() > 1, "estimated path", PATH, Mark::Line);
+        add(scene.reference_path.len() > 1, "reference path", REFERENCE_PATH, Mark::Line);
+        legend
+    }
+
+    /// Draws one scene, with its legend, a scale bar and the scene's stamp.
+    pub fn draw(&self, scene: &Scene<'_>) -> Result<RgbImage> {
         let mut img = self.base.clone();
         let dot = |img: &mut RgbImage, (x, y): (f64, f64), r: i64, c: Rgb<u8>| {
             let (cx, cy) = (x.round() as i64, y.round() as i64);
@@ -159,7 +185,14 @@ impl Renderer {
                 line(&mut img, at, (at.0 + tick * dx, at.1 + tick * dy), c);
             }
         }
-        img
+        let (w, h) = img.dimensions();
+        let notes = Overlay {
+            legend: Self::legend(scene),
+            pixels_per_metre: self.pixels_per_metre(),
+            stamp: scene.stamp.clone(),
+        };
+        overlay(&mut img, w, h, &notes)?;
+        Ok(img)
     }
 }
 
@@ -279,14 +312,31 @@ mod tests {
         let r = Renderer::new(&room(), 500);
         assert_eq!(r.size(), (500, 300));
         let particles = [Pose2::new(2.0, 3.0, 0.0); 5];
-        let img =
-            r.draw(&Scene { particles: &particles, estimate: Some(Pose2::new(8.0, 3.0, 0.0)), ..Default::default() });
+        let scene = Scene {
+            particles: &particles,
+            estimate: Some(Pose2::new(8.0, 3.0, 0.0)),
+            stamp: "step 7".into(),
+            ..Default::default()
+        };
+        let img = r.draw(&scene).unwrap();
         // World (2, 3) is pixel (100, 150); the estimate at (8, 3) is pixel (400, 150).
         assert_eq!(*img.get_pixel(100, 150), PARTICLE);
         assert_eq!(*img.get_pixel(400, 150), ESTIMATE);
         // The bottom wall is dark, the free space white.
         assert!(img.get_pixel(250, 298).0[0] < 100);
         assert_eq!(*img.get_pixel(250, 100), Rgb([255, 255, 255]));
+        // The legend (top left) has a particle dot and an estimate disc; the picture has 50 pixels per metre, so
+        // the scale bar (bottom left, at most a quarter of the width) is 2 m = 100 pixels of black above the wall; the stamp's
+        // text (top right) is dark on its white box.
+        let count = |x0: u32, x1: u32, y0: u32, y1: u32, c: Rgb<u8>| {
+            (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).filter(|&(x, y)| *img.get_pixel(x, y) == c).count()
+        };
+        assert_eq!(r.pixels_per_metre(), 50.0);
+        assert!(count(0, 150, 0, 60, PARTICLE) > 0 && count(0, 150, 0, 60, ESTIMATE) > 10);
+        let black = Rgb([0, 0, 0]);
+        let bar_rows: Vec<usize> = (250..290).map(|y| count(0, 200, y, y + 1, black)).collect();
+        assert_eq!(*bar_rows.iter().max().unwrap(), 100, "{bar_rows:?}");
+        assert!((0..30).flat_map(|y| (420..500).map(move |x| (x, y))).any(|(x, y)| img.get_pixel(x, y).0[0] < 100));
     }
 
     #[test]
@@ -307,7 +357,7 @@ mod tests {
         let mut gif = GifWriter::create(&path, 100).unwrap();
         for k in 0..3 {
             let p = [Pose2::new(1.0 + k as f64, 3.0, 0.0)];
-            gif.push(&r.draw(&Scene { particles: &p, ..Default::default() })).unwrap();
+            gif.push(&r.draw(&Scene { particles: &p, ..Default::default() }).unwrap()).unwrap();
         }
         assert_eq!(gif.frames(), 3);
         gif.finish().unwrap();

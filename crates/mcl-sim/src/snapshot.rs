@@ -272,8 +272,9 @@ impl<'a> Drawer<'a> {
             reference: truth,
             path: &self.path,
             reference_path: &reference_path,
+            stamp: format!("step {t}, {} particles", set.len()),
         };
-        let img = self.renderer.draw(&scene);
+        let img = self.renderer.draw(&scene)?;
         save_png(&img, &self.out.join(format!("step-{t:04}.png")))?;
         self.written += 1;
         Ok(())
