@@ -74,8 +74,9 @@ pub use mcl_geometry::{Pose2, wrap_angle};
 pub use either::Either;
 pub use estimate::{ClusterConfig, Estimate, Estimator, mean_and_covariance};
 pub use filter::{
-    Algorithm, DualApproach, DualWeighting, FilterConfig, FilterParams, InitError, MemoryUse, NoDual, ParamsError,
-    ParticleFilter, Recovery, StepContext, StepError, StepReport, StepTiming, UsedWeighting,
+    Algorithm, DualApproach, DualFactors, DualShare, DualWeighting, FilterConfig, FilterParams, InitError, MemoryUse,
+    NoDual, ParamsError, ParticleFilter, Recovery, SampleKind, StepContext, StepError, StepReport, StepTiming,
+    UsedWeighting, WeightDiagnostics,
 };
 pub use model::{BackwardMotion, DualSampler, MotionDensity, MotionModel, Proposal, SensorModel};
 pub use particles::{ParticleSet, Poses, PosesMut, effective_sample_size, log_sum_exp};

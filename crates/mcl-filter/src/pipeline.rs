@@ -78,6 +78,24 @@ where
         .for_each(|(k, ((((x, y), theta), w), rng))| f(k, PosesMut { x, y, theta }, w, rng));
 }
 
+/// [`for_each_chunk`] with one more per-item slice `aux` (same length as the poses), chunked alike.
+pub(crate) fn for_each_chunk_aux<T, F>(poses: PosesMut<'_>, log_w: &mut [f64], aux: &mut [T], streams: &mut [Rng], f: F)
+where
+    T: Send,
+    F: Fn(usize, PosesMut<'_>, &mut [f64], &mut [T], &mut Rng) + Sync,
+{
+    let PosesMut { x, y, theta } = poses;
+    x.par_chunks_mut(CHUNK)
+        .zip(y.par_chunks_mut(CHUNK))
+        .zip(theta.par_chunks_mut(CHUNK))
+        .zip(log_w.par_chunks_mut(CHUNK))
+        .zip(aux.par_chunks_mut(CHUNK))
+        .zip(streams.par_iter_mut())
+        .enumerate()
+        .with_max_len(1)
+        .for_each(|(k, (((((x, y), theta), w), a), rng))| f(k, PosesMut { x, y, theta }, w, a, rng));
+}
+
 /// Replaces every pose `x` by a sample `x′ ~ p(x′ | x, a)` (Table 1, second line), in parallel chunks with fresh
 /// streams from `master`.
 pub fn propagate<M: MotionModel>(

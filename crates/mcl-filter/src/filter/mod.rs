@@ -18,8 +18,9 @@
 //!    the uniform proposal; dual slots are drawn from the dual sampler and given their prior factor (below);
 //! 6. **corrects**: `log w += log p(o | x′)` for every slot whose weight involves the likelihood, in one batched
 //!    call per chunk;
-//! 7. handles **degenerate** corrections, applies **sensor resetting**, **normalises** again and updates the
-//!    **Augmented MCL** averages.
+//! 7. handles **degenerate** corrections, limits the weight Mixture-MCL's dual samples owe to the belief's uniform
+//!    floor ([`DualShare`], below), applies **sensor resetting**, **normalises** again, fills the report's weight
+//!    diagnostics ([`WeightDiagnostics`]) and updates the **Augmented MCL** averages.
 //!
 //! # Importance weights
 //!
@@ -43,6 +44,90 @@
 //! the propagated regular samples of the same step (the forward phase; dual MCL alone runs its own forward phase of
 //! `n` samples that are then overwritten). Each kind's expected total weight is proportional to its share of the
 //! slots, so all kinds go into one set before normalising (Table 3).
+//!
+//! ## The balance heuristic
+//!
+//! Mixture-MCL draws each slot from one of two proposals, the regular one with probability `1 − φ` and the dual
+//! one with probability `φ`, so every sample is a draw from their mixture, and the importance weight of any sample
+//! can be taken against the mixture instead of against the proposal that happened to draw it (Veach and Guibas'
+//! balance heuristic; [`DualWeighting::Balance`], the default through [`DualWeighting::Auto`]). Over the pairs
+//! `(x, x′)` of predecessor and pose, with `ℓ` the pair's density under the regular proposal divided by its common
+//! factor with the target:
+//!
+//! | approach | `ℓ` | log weight of every sample, regular or dual |
+//! | --- | --- | --- |
+//! | 1 | `p(x′ \| x, a)`, `x` the slot's particle | `ln w̄ᵢ + ln p(o \| x′) + ln ℓ − ln((1 − φ) ℓ + φ q̄(x′))` |
+//! | 2 | `b_pred(x′)` | `−ln n + ln p(o \| x′) + ln ℓ − ln((1 − φ) ℓ + φ q̄(x′))` |
+//! | 3 | `b(x)`, `x` the ancestor or the backward sample | `−ln n + ln p(o \| x′) + ln ℓ − ln((1 − φ) ℓ + φ q̄(x′))` |
+//!
+//! In approach 3 the regular pair's density is `Bel(x) p(x′ | x, a)` and the dual pair's `q̄(x′) p(x′ | x, a)`
+//! (π(x′ | a) = 1), so the motion density cancels and only the belief tree at the predecessor and q̄ at the pose
+//! are needed: the regular samples' trees are evaluated at their ancestors before the motion moves them. In
+//! approach 1 the predecessor is the slot's own particle for both kinds and `Bel` cancels. Approach 2 needs the
+//! density of the regular proposal at `x′`, which its predictive tree estimates (so its accuracy follows the tree's
+//! resolution). Approaches 2 and 3 treat the regular samples' ancestors as draws from the belief, which they are
+//! after resampling; a step that keeps the weighted set (selective resampling) uses the per-sample weights instead
+//! and reports it in [`StepReport::weighting`]. With φ = 1 (dual MCL alone) the balance weight is the per-sample
+//! one.
+//!
+//! Every balance weight is at most `p(o | x′) / (1 − φ)`, and a dual sample inside the belief (where `ℓ ≫ q̄`)
+//! weighs what a regular sample at the same place weighs. Far from the belief (`ℓ ≪ q̄`) it is
+//! `ℓ · p(o | x′) / (φ q̄(x′))`, the per-sample weight divided by φ.
+//!
+//! # How one dual sample can carry the whole set
+//!
+//! All samples are normalised together, so the dual samples' share of the posterior is `D / (R + D)`, with `R` and
+//! `D` the regular and dual samples' total weights. Both are importance-sampling estimates of the same evidence
+//! (per slot, `R / (n − k)` and `D / k` with `k` dual slots), and the share is about φ when they agree. They are
+//! built very differently, though. With per-sample weights, a dual sample at `x′` weighs `b / q̄(x′)` times what a
+//! regular sample at `x′` weighs (approach 3: `b` the belief tree at its backward sample), and both factors can be
+//! far from one:
+//!
+//! 1. **A tight belief and a broad sampler.** While tracking, the belief tree's density inside its cluster is high
+//!    (e⁵ to e¹⁰ per m²·rad for a cluster a few centimetres and a degree wide), while a learned sampler spreads its
+//!    proposals over every place whose reading looks alike (q̄ of e⁻³ to e⁻⁸). About a fraction `q̄ / b` of the dual
+//!    samples have a backward sample inside the cluster, and each of them weighs `b / q̄` regular samples: once
+//!    `b / q̄ > n − k`, one of them outweighs the whole regular set. The estimate is unbiased (the rare hit makes up
+//!    for the many misses) but `D` then rests on a single sample, the effective sample size is about one, and the
+//!    set collapses onto that sample at the next resampling, wherever in the cluster's neighbourhood it lies.
+//!    The balance heuristic removes this case: such a sample weighs what a regular sample there weighs.
+//! 2. **A reading the belief explains badly.** Away from the belief, the tree's density is its uniform floor,
+//!    `b = ε / V` (ε = [`mcl_density_tree::BeliefTreeConfig::prior_weight`], V the root box's volume), and a dual
+//!    sample weighs `(ε / V) · p(o | x′) / q̄(x′)`. A range sensor's likelihood is a product over tens of beams, so
+//!    likelihood ratios of e¹⁰ to e⁵⁰ between poses are common. When a reading disagrees with every regular
+//!    sample (an obstacle not in the map, a few odometry steps that disagree with the scans) and the sampler finds
+//!    a far place that fits it better by more than `q̄ V / ε` (e¹¹ for ε = 10⁻³, a map of 2500 m², q̄ = e⁻⁶), the
+//!    dual samples there take the posterior in one update and the reported pose jumps. Part of the weight is also
+//!    the estimator's: `p / q̄` at one sample estimates `∫ p(o | x) dx`, and a broad sampler that rarely proposes a
+//!    pose inside a narrow likelihood peak overestimates it by orders of magnitude when it does. The balance
+//!    heuristic does not help here: it divides this weight by φ and the regular ones by 1 − φ, nine times in the
+//!    dual samples' favour for φ = 0.1. Normalising each set to its share of the slots does not either: it gives
+//!    the dual samples a tenth of the posterior at every update, also when all of them are wrong, and their
+//!    descendants then compete with the belief on the next reading.
+//!
+//! Within the model, case 2 is the posterior the floor implies: each update gives every place of the root box the
+//! prior mass ε, which is what lets Mixture-MCL follow a kidnapping, and the more updates a run makes the more
+//! chances a bad reading has to be taken for one. [`DualShare::CapFloor`] (the default) bounds what a single update
+//! can do: after the correction, each dual sample's weight is split in proportion to its prior factor,
+//! `b = (b − ε / V) + ε / V`, into a part supported by the belief and a part owed to the floor, and when the floor
+//! parts carry more than the dual samples' share of the slots, `k / n`, they are all scaled by the one factor that
+//! makes them carry exactly `k / n`. Then:
+//!
+//! - dual samples inside the belief keep their weights (so the rule never competes with the balance heuristic,
+//!   whose dual samples may rightly carry more than φ where the likelihood is narrower than the belief), and
+//!   neither do regular samples change;
+//! - no reading can move more than `k / n` (about φ) of the posterior to places the belief did not cover, whatever
+//!   the sensor, the sampler and the likelihood ratios;
+//! - a real kidnapping is still followed, one update later: the floor parts' share seeds about `k` regular samples
+//!   at the new place at the next resampling, the next belief tree covers that place, and the next reading decides
+//!   between it and the old cluster on the likelihood alone;
+//! - when the model is right the floor's posterior mass is tiny (ε times a likelihood ratio against the belief) and
+//!   the rule does not act, so the filter still approaches the exact posterior (`tests/posterior.rs`).
+//!
+//! [`DualShare::Joint`] keeps the article's normalisation. [`WeightDiagnostics`] reports, for every step, the dual
+//! samples' share before and after the rule, the floor's share, the largest weight and its kind, and the heaviest
+//! dual sample's factors `ln b`, `ln p(o | x′)` and `ln q̄(x′)`. Approach 1 has no floor (its prior factor is
+//! `p(x′ | x, a)` at the slot's own particle), so far dual samples weigh nothing there and the rule never acts.
 //!
 //! Random and sensor-reset samples estimate the posterior under the mixed prior `(1 − ρ) · predictive + ρ · u`: the
 //! random ones because they are weighted by `p(o | x)` like the rest, the sensor-reset ones because
@@ -75,7 +160,8 @@
 //! # Memory
 //!
 //! The filter keeps its particles (24 bytes of pose and 8 of log weight each), one `u32` of scratch per particle
-//! (copy counts during resampling, then flags of zeroed samples during the correction), one random stream per chunk,
+//! (copy counts during resampling, then flags of zeroed samples during the correction), 16 bytes per dual sample
+//! (its prior factor and proposal density, for the floor rule and the report), one random stream per chunk,
 //! the belief tree (dual approaches 2 and 3; built in place by reordering the particles, so only its nodes count,
 //! about 10 bytes per particle) and the KLD bins (fixed by the root box). [`ParticleFilter::memory`]
 //! reports each part.
@@ -86,14 +172,16 @@ mod report;
 
 pub use context::{NoDual, StepContext};
 pub use params::{
-    Algorithm, AnytimeConfig, DualApproach, DualWeighting, FilterConfig, FilterParams, Injection, KldConfig,
+    Algorithm, AnytimeConfig, DualApproach, DualShare, DualWeighting, FilterConfig, FilterParams, Injection, KldConfig,
     ParamsError, Sampling, UnknownAlgorithm,
 };
-pub use report::{Recovery, StepError, StepReport, StepTiming, UsedWeighting};
+pub use report::{
+    DualFactors, Recovery, SampleKind, StepError, StepReport, StepTiming, UsedWeighting, WeightDiagnostics,
+};
 
 use crate::kld::{BinSet, kld_bound};
 use crate::math::log_add_exp;
-use crate::model::{DualSampler, MotionModel, Proposal, SensorModel};
+use crate::model::{DualSampler, MotionDensity, MotionModel, Proposal, SensorModel};
 use crate::particles::{ParticleSet, PosesMut};
 use crate::pipeline::{self, Workspace, for_each_chunk};
 use crate::proposal::{GaussianProposal, ProposalError};
@@ -136,7 +224,8 @@ pub enum InitError {
 pub struct MemoryUse {
     /// Poses and log weights (32 bytes per particle of capacity).
     pub particles: usize,
-    /// Per-particle scratch (4 bytes per particle of capacity).
+    /// Per-particle scratch (4 bytes per particle of capacity) and the dual samples' factors (16 bytes per dual
+    /// sample).
     pub scratch: usize,
     /// Per-chunk random streams and partial sums.
     pub workspace: usize,
@@ -167,6 +256,10 @@ pub struct ParticleFilter {
     /// Augmented MCL's `(ln w_slow, ln w_fast)`, `None` before the first update.
     averages: Option<(f64, f64)>,
     degenerate_streak: usize,
+    /// The kinds of sample in the step's ranges of the set, with the offset of each dual range in `dual_aux`.
+    kinds: Vec<(Range<usize>, SampleKind, usize)>,
+    /// Per dual sample of the step: `ln b` (the approach's prior factor) and `ln q̄(x′)`, for the report.
+    dual_aux: Vec<[f64; 2]>,
 }
 
 /// Where each kind of sample lives in the set during one prediction and correction.
@@ -209,6 +302,8 @@ impl ParticleFilter {
             bins: None,
             averages: None,
             degenerate_streak: 0,
+            kinds: Vec::new(),
+            dual_aux: Vec::new(),
         }
     }
 
@@ -284,7 +379,9 @@ impl ParticleFilter {
     pub fn memory(&self) -> MemoryUse {
         MemoryUse {
             particles: self.set.memory_bytes(),
-            scratch: self.scratch.capacity() * std::mem::size_of::<u32>(),
+            scratch: self.scratch.capacity() * std::mem::size_of::<u32>()
+                + self.dual_aux.capacity() * std::mem::size_of::<[f64; 2]>()
+                + self.kinds.capacity() * std::mem::size_of::<(Range<usize>, SampleKind, usize)>(),
             workspace: self.ws.memory_bytes(),
             tree: self.tree.as_ref().map_or(0, |t| t.memory_bytes()),
             kld_bins: self.bins.as_ref().map_or(0, |(_, b)| b.memory_bytes()),
@@ -322,8 +419,10 @@ impl ParticleFilter {
         if !ctx.root.is_valid() {
             return Err(StepError::BadRootBox(ctx.root));
         }
-        let cond = self.condition(ctx, reading)?;
-        let mut report = StepReport { weighting: cond.weighting, ..Default::default() };
+        let mut cond = self.condition(ctx, reading)?;
+        let mut report = StepReport::default();
+        self.kinds.clear();
+        self.dual_aux.clear();
         let sampling = self.config.sampling();
         let approach = self.config.dual_approach();
         report.dual_unavailable = approach.is_some() && cond.dual.is_none();
@@ -400,6 +499,12 @@ impl ParticleFilter {
             pipeline::delinearize(self.set.log_weights_mut(), lin.log_scale);
         }
         report.resampled = resample;
+        // The balance heuristic of approaches 2 and 3 treats the regular samples as draws from the belief, which
+        // they are after resampling; a step that keeps the weighted set uses the per-sample weights instead.
+        if cond.weighting == Some(UsedWeighting::Balance) && !resample && approach != Some(DualApproach::One) {
+            cond.weighting = Some(UsedWeighting::PerSample);
+        }
+        report.weighting = cond.weighting;
         let n = self.set.len();
         self.scratch.clear();
         self.scratch.resize(n, 0);
@@ -465,6 +570,17 @@ impl ParticleFilter {
         let mut summary = pipeline::summarize(self.set.log_weights(), &mut self.ws);
         let log_mean = if alive > 0 { summary.log_sum + (n as f64 / done as f64).ln() } else { f64::NEG_INFINITY };
         report.log_mean_weight = log_mean;
+        let share = self.config.params().dual_share;
+        // The uniform floor ε / V of the belief trees of approaches 2 and 3 (approach 1's prior factor has none).
+        let log_floor = match approach {
+            Some(DualApproach::Two | DualApproach::Three) => {
+                self.config.params().tree.prior_weight.ln() - ctx.root.volume().ln()
+            }
+            _ => f64::NEG_INFINITY,
+        };
+        if alive > 0 && self.apply_dual_share(share, log_floor, &mut report.weights) {
+            summary = pipeline::summarize(self.set.log_weights(), &mut self.ws);
+        }
 
         let mut recovered = false;
         if let (Injection::SensorReset { log_threshold }, Some((dual, dprep))) = (injection, cond.dual.as_ref())
@@ -479,11 +595,20 @@ impl ParticleFilter {
                 report.n_sensor_reset = n_reset;
                 report.n_regular -= n_reset.min(report.n_regular);
                 report.recovery = Recovery::SensorReset(n_reset);
+                let n = self.set.len();
+                self.kinds.clear();
+                self.kinds.push((0..n - n_reset, SampleKind::Regular, 0));
+                self.kinds.push((n - n_reset..n, SampleKind::SensorReset, 0));
                 summary = pipeline::summarize(self.set.log_weights(), &mut self.ws);
             }
         }
         let post = pipeline::normalize_with(self.set.log_weights_mut(), summary);
         report.ess = post.ess;
+        report.weights = WeightDiagnostics {
+            dual_weight_joint: report.weights.dual_weight_joint,
+            floor_weight_joint: report.weights.floor_weight_joint,
+            ..self.weight_diagnostics(ctx.sensor, &cond)
+        };
         if let Injection::Augmented { alpha_slow, alpha_fast } = injection {
             let lm = report.log_mean_weight;
             self.averages = Some(match self.averages {
@@ -546,19 +671,20 @@ impl ParticleFilter {
                     0.0,
                 );
                 let known = d.log_density(p, &probe).is_some();
+                let mixture = matches!(self.config.sampling(), Sampling::Mixture { .. });
                 Some(match self.config.params().dual_weighting {
                     DualWeighting::PerSample if !known => return Err(StepError::UnknownDualDensity),
                     DualWeighting::PerSample => UsedWeighting::PerSample,
                     DualWeighting::Balance if !known => return Err(StepError::UnknownDualDensity),
+                    // Only Mixture-MCL mixes two proposals; with φ = 1 the balance heuristic is the per-sample weight.
+                    DualWeighting::Balance if !mixture => UsedWeighting::PerSample,
                     DualWeighting::Balance => UsedWeighting::Balance,
                     DualWeighting::Constant { log_c } => UsedWeighting::Constant(log_c),
-                    DualWeighting::Auto { log_c } => {
-                        if known {
-                            UsedWeighting::PerSample
-                        } else {
-                            UsedWeighting::Constant(log_c)
-                        }
-                    }
+                    DualWeighting::Auto { log_c } => match (known, mixture) {
+                        (true, true) => UsedWeighting::Balance,
+                        (true, false) => UsedWeighting::PerSample,
+                        (false, _) => UsedWeighting::Constant(log_c),
+                    },
                 })
             }
         };
@@ -673,16 +799,48 @@ impl ParticleFilter {
     {
         let t_predict = Instant::now();
         let approach = self.config.dual_approach();
+        let weighting = cond.weighting.unwrap_or(UsedWeighting::Constant(0.0));
+        let phi = match self.config.sampling() {
+            Sampling::Mixture { phi, .. } => phi,
+            _ => 1.0,
+        };
+        let (log_phi, log_1m_phi) = (phi.ln(), (1.0 - phi).ln());
+        // The balance heuristic divides every sample, regular or dual, by the mixture proposal's density.
+        let balance = match (weighting, cond.dual.as_ref()) {
+            (UsedWeighting::Balance, Some((dual, dprep))) => Some((*dual, dprep)),
+            _ => None,
+        };
+        for (range, kind) in [(&layout.regular, SampleKind::Regular), (&layout.random, SampleKind::Random)] {
+            if !range.is_empty() {
+                self.kinds.push((range.clone(), kind, 0));
+            }
+        }
         // Regular samples (and the forward phase): x′ ~ p(x′ | x, a).
         {
-            let (x, y, th, _) = self.set.arrays_mut();
+            let (x, y, th, w) = self.set.arrays_mut();
             let f = layout.forward.clone();
-            pipeline::propagate_with(
-                ctx.motion,
-                action,
-                PosesMut { x: &mut x[f.clone()], y: &mut y[f.clone()], theta: &mut th[f.clone()] },
-                self.ws.streams(f.len()),
-            );
+            let poses = PosesMut { x: &mut x[f.clone()], y: &mut y[f.clone()], theta: &mut th[f.clone()] };
+            let streams = self.ws.streams(f.len());
+            match (balance, approach) {
+                (Some((dual, dprep)), Some(a @ (DualApproach::One | DualApproach::Three))) => {
+                    let mix = MixtureWeights { log_phi, log_1m_phi };
+                    let tree = self.tree.as_ref();
+                    propagate_balanced(
+                        ctx.motion,
+                        ctx.motion_density,
+                        action,
+                        a,
+                        tree,
+                        dual,
+                        dprep,
+                        mix,
+                        poses,
+                        &mut w[f],
+                        streams,
+                    );
+                }
+                _ => pipeline::propagate_with(ctx.motion, action, poses, streams),
+            }
         }
         // Random samples: x′ ~ u.
         if !layout.random.is_empty() {
@@ -697,8 +855,10 @@ impl ParticleFilter {
         }
         let mut predict_us = micros(t_predict);
 
-        // Approach 2: the predictive belief tree from the forward phase.
-        if let (Some(DualApproach::Two), Some(_), false) = (approach, cond.dual.as_ref(), layout.dual.is_empty()) {
+        // Approach 2: the predictive belief tree from the forward phase (needed by the dual samples' prior factor
+        // and, with the balance heuristic, by every sample's mixture density).
+        let needs_pred_tree = !layout.dual.is_empty() || balance.is_some();
+        if let (Some(DualApproach::Two), Some(_), true) = (approach, cond.dual.as_ref(), needs_pred_tree) {
             let t = Instant::now();
             let f = layout.forward.clone();
             let restore = f != layout.dual; // dual MCL alone overwrites its forward phase anyway
@@ -730,12 +890,6 @@ impl ParticleFilter {
         // Dual samples: x′ ~ q̄ with the prior factor of the approach.
         let t_dual = Instant::now();
         if let (Some(approach), Some((dual, dprep)), false) = (approach, cond.dual.as_ref(), layout.dual.is_empty()) {
-            let weighting = cond.weighting.unwrap_or(UsedWeighting::Constant(0.0));
-            let phi = match self.config.sampling() {
-                Sampling::Mixture { phi, .. } => phi,
-                _ => 1.0,
-            };
-            let (log_phi, log_1m_phi) = (phi.ln(), (1.0 - phi).ln());
             let tree = self.tree.as_ref();
             // Approach 1 needs the motion model's density, approach 3 its backward sampler (checked when
             // conditioning, before anything changed).
@@ -747,18 +901,23 @@ impl ParticleFilter {
             }
             let dual = *dual;
             let d = layout.dual.clone();
+            let aux_offset = self.dual_aux.len();
+            self.kinds.push((d.clone(), SampleKind::Dual, aux_offset));
+            self.dual_aux.resize(aux_offset + d.len(), [f64::NEG_INFINITY, f64::NAN]);
+            let aux = &mut self.dual_aux[aux_offset..];
             let (x, y, th, w) = self.set.arrays_mut();
             let streams = self.ws.streams(d.len());
-            for_each_chunk(
+            pipeline::for_each_chunk_aux(
                 PosesMut { x: &mut x[d.clone()], y: &mut y[d.clone()], theta: &mut th[d.clone()] },
                 &mut w[d],
+                aux,
                 streams,
-                |_, mut poses, w, rng| {
+                |_, mut poses, w, aux, rng| {
                     // Approach 3 draws the predecessors in batches, so the motion model conditions once per batch.
                     const BATCH: usize = 64;
                     let mut from_buf = [[0.0f64; BATCH]; 3];
                     let mut to_buf = [[0.0f64; BATCH]; 3];
-                    for (i, w) in w.iter_mut().enumerate() {
+                    for (i, (w, aux)) in w.iter_mut().zip(aux.iter_mut()).enumerate() {
                         let k = i % BATCH;
                         if approach == DualApproach::Three && k == 0 {
                             let n = BATCH.min(poses.len() - i);
@@ -782,50 +941,52 @@ impl ParticleFilter {
                         } else {
                             dual.sample(dprep, rng)
                         };
-                        let prior = match approach {
+                        // The slot's prior weight (approach 1: its own particle's) and the prior factor ln b.
+                        let (base, log_b) = match approach {
                             DualApproach::One => {
-                                *w + density.map_or(f64::NEG_INFINITY, |m| m.log_density(&to, &poses.get(i), action))
+                                (*w, density.map_or(f64::NEG_INFINITY, |m| m.log_density(&to, &poses.get(i), action)))
                             }
-                            DualApproach::Two if weighting == UsedWeighting::Balance => {
-                                let b = tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&to));
-                                let q = dual.log_density(dprep, &to).unwrap_or(f64::NEG_INFINITY);
-                                // The factor −ln q̄ below is replaced by −ln of the mixture density.
-                                slot_prior + b - log_add_exp(log_1m_phi + b, log_phi + q) + q
-                            }
-                            DualApproach::Two => slot_prior + tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&to)),
+                            DualApproach::Two => (slot_prior, tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&to))),
                             DualApproach::Three => {
                                 let from = Pose2 { x: from_buf[0][k], y: from_buf[1][k], theta: from_buf[2][k] };
-                                slot_prior + tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&from))
+                                (slot_prior, tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&from)))
                             }
                         };
-                        let factor = match weighting {
-                            UsedWeighting::Constant(log_c) => log_c,
-                            UsedWeighting::PerSample | UsedWeighting::Balance => {
-                                -dual.log_density(dprep, &to).unwrap_or(f64::INFINITY)
-                            }
+                        let log_q = match weighting {
+                            UsedWeighting::Constant(_) => f64::NAN,
+                            _ => dual.log_density(dprep, &to).unwrap_or(f64::NAN),
                         };
-                        let v = prior + factor;
+                        let v = base
+                            + log_b
+                            + match weighting {
+                                UsedWeighting::Constant(log_c) => log_c,
+                                UsedWeighting::PerSample => -log_q,
+                                UsedWeighting::Balance => -log_add_exp(log_1m_phi + log_b, log_phi + log_q),
+                            };
                         *w = if v.is_nan() || v == f64::INFINITY { f64::NEG_INFINITY } else { v };
+                        *aux = [base - slot_prior + log_b, log_q];
                         poses.set(i, to);
                     }
                 },
             );
-            // Balance heuristic: the regular samples' weights divide by the mixture density too.
-            if weighting == UsedWeighting::Balance {
-                let r = layout.regular.clone();
-                let (x, y, th, w) = self.set.arrays_mut();
-                let (x, y, th, w) = (&x[r.clone()], &y[r.clone()], &th[r.clone()], &mut w[r]);
-                w.par_chunks_mut(CHUNK).enumerate().for_each(|(k, w)| {
-                    for (j, w) in w.iter_mut().enumerate() {
-                        let i = k * CHUNK + j;
-                        let p = Pose2 { x: x[i], y: y[i], theta: th[i] };
-                        let b = tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&p));
-                        let q = dual.log_density(dprep, &p).unwrap_or(f64::NEG_INFINITY);
-                        let v = *w + b - log_add_exp(log_1m_phi + b, log_phi + q);
-                        *w = if v.is_nan() || v == f64::INFINITY { f64::NEG_INFINITY } else { v };
-                    }
-                });
-            }
+        }
+        // Balance heuristic, approach 2: the regular samples' weights divide by the mixture density too (approaches
+        // 1 and 3 did it while propagating).
+        if let (Some((dual, dprep)), Some(DualApproach::Two)) = (balance, approach) {
+            let tree = self.tree.as_ref();
+            let r = layout.regular.clone();
+            let (x, y, th, w) = self.set.arrays_mut();
+            let (x, y, th, w) = (&x[r.clone()], &y[r.clone()], &th[r.clone()], &mut w[r]);
+            w.par_chunks_mut(CHUNK).enumerate().for_each(|(k, w)| {
+                for (j, w) in w.iter_mut().enumerate() {
+                    let i = k * CHUNK + j;
+                    let p = Pose2 { x: x[i], y: y[i], theta: th[i] };
+                    let b = tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&p));
+                    let q = dual.log_density(dprep, &p).unwrap_or(f64::NEG_INFINITY);
+                    let v = *w + b - log_add_exp(log_1m_phi + b, log_phi + q);
+                    *w = if v.is_nan() || v == f64::INFINITY { f64::NEG_INFINITY } else { v };
+                }
+            });
         }
         predict_us += micros(t_dual);
         report.timing.predict_us += predict_us;
@@ -860,6 +1021,125 @@ impl ParticleFilter {
         report.n_dual += layout.dual.len();
         report.timing.correct_us += micros(t_correct);
         Ok(alive)
+    }
+
+    /// Records the dual samples' share of the unnormalised weights and the part of it owed to the belief's
+    /// uniform floor (`log_floor` = ln(ε / V)), and applies [`DualShare::CapFloor`]: when the floor parts carry
+    /// more than the dual samples' share of the slots, `k / n`, they are scaled down to carry exactly that (module
+    /// documentation). Returns whether any weight changed.
+    fn apply_dual_share(&mut self, share: DualShare, log_floor: f64, diag: &mut WeightDiagnostics) -> bool {
+        if !self.kinds.iter().any(|(_, k, _)| *k == SampleKind::Dual) {
+            return false;
+        }
+        let w = self.set.log_weights();
+        let n = w.len() as f64;
+        let (mut dual, mut rest) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let mut n_dual = 0usize;
+        for (range, kind, _) in &self.kinds {
+            let lse = pipeline::summarize(&w[range.clone()], &mut self.ws).log_sum;
+            if *kind == SampleKind::Dual {
+                dual = log_add_exp(dual, lse);
+                n_dual += range.len();
+            } else {
+                rest = log_add_exp(rest, lse);
+            }
+        }
+        let total = log_add_exp(dual, rest);
+        if !total.is_finite() {
+            return false;
+        }
+        diag.dual_weight_joint = (dual - total).exp();
+        // A dual sample's weight splits in proportion to its prior factor b = (belief part) + ε / V: the floor part
+        // is its weight times (ε / V) / b, the supported part the rest.
+        let log_f = |aux: &[f64; 2]| (log_floor - aux[0]).min(0.0);
+        let (mut floor, mut supported) = (f64::NEG_INFINITY, rest);
+        for (range, kind, offset) in &self.kinds {
+            if *kind == SampleKind::Dual {
+                for (i, a) in range.clone().zip(&self.dual_aux[*offset..]) {
+                    let lf = log_f(a);
+                    floor = log_add_exp(floor, w[i] + lf);
+                    supported = log_add_exp(supported, w[i] + (-lf.exp()).ln_1p());
+                }
+            }
+        }
+        diag.floor_weight_joint = (floor - total).exp();
+        let target = n_dual as f64 / n;
+        if share == DualShare::Joint
+            || !(floor.is_finite() && supported.is_finite())
+            || target >= 1.0
+            || floor - total <= target.ln()
+        {
+            return false;
+        }
+        // Scale the floor parts by λ so that they carry `target` of the total: λ F / (λ F + S) = target.
+        let log_lambda = target.ln() - (-target).ln_1p() + supported - floor;
+        let w = self.set.log_weights_mut();
+        for (range, kind, offset) in &self.kinds {
+            if *kind == SampleKind::Dual {
+                for (i, a) in range.clone().zip(&self.dual_aux[*offset..]) {
+                    let lf = log_f(a);
+                    w[i] = log_add_exp(w[i] + (-lf.exp()).ln_1p(), log_lambda + w[i] + lf);
+                }
+            }
+        }
+        true
+    }
+
+    /// The weight diagnostics of the normalised set: shares, the heaviest sample and the heaviest dual sample with
+    /// its factors (its likelihood evaluated again, one pose).
+    fn weight_diagnostics<S: SensorModel, D: DualSampler>(
+        &self,
+        sensor: &S,
+        cond: &Conditioned<'_, S, D>,
+    ) -> WeightDiagnostics {
+        let w = self.set.log_weights();
+        let mut out = WeightDiagnostics::default();
+        let (mut imax, mut wmax) = (0usize, f64::NEG_INFINITY);
+        for (i, &v) in w.iter().enumerate() {
+            if v > wmax {
+                (imax, wmax) = (i, v);
+            }
+        }
+        out.max_weight = if wmax.is_finite() { wmax.exp() } else { 0.0 };
+        out.max_weight_kind =
+            self.kinds.iter().find(|(r, _, _)| r.contains(&imax)).map_or(SampleKind::Regular, |(_, k, _)| *k);
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        let mut heaviest: Option<(usize, usize, f64)> = None; // (slot, aux index, log weight)
+        for (range, kind, offset) in &self.kinds {
+            if *kind != SampleKind::Dual {
+                continue;
+            }
+            for i in range.clone() {
+                if i >= w.len() {
+                    break;
+                }
+                let e = w[i].exp();
+                s1 += e;
+                s2 += e * e;
+                if heaviest.is_none_or(|(_, _, h)| w[i] > h) {
+                    heaviest = Some((i, offset + (i - range.start), w[i]));
+                }
+            }
+        }
+        out.dual_weight = s1;
+        out.dual_ess = if s2 > 0.0 { s1 * s1 / s2 } else { 0.0 };
+        if let Some((i, a, lw)) = heaviest {
+            let pose = self.set.pose(i);
+            let mut ll = [f64::NEG_INFINITY];
+            sensor.log_likelihoods(
+                &cond.sensor,
+                crate::particles::Poses::new(&[pose.x], &[pose.y], &[pose.theta]),
+                &mut ll,
+            );
+            let [log_prior, log_q] = self.dual_aux.get(a).copied().unwrap_or([f64::NAN, f64::NAN]);
+            out.heaviest_dual = Some(DualFactors {
+                weight: if lw.is_finite() { lw.exp() } else { 0.0 },
+                log_prior,
+                log_likelihood: ll[0],
+                log_proposal: (!log_q.is_nan()).then_some(log_q),
+            });
+        }
+        out
     }
 
     /// Replaces `n_reset` uniformly chosen samples by sensor-drawn ones with weight `u(x′) · F` (module
@@ -927,6 +1207,57 @@ impl ParticleFilter {
             self.set.log_weights()[r].iter().any(|w| w.is_finite())
         }
     }
+}
+
+/// `ln φ` and `ln (1 − φ)` of a Mixture-MCL step.
+#[derive(Clone, Copy, Debug)]
+struct MixtureWeights {
+    log_phi: f64,
+    log_1m_phi: f64,
+}
+
+/// Propagates the regular samples of dual approach 1 or 3 under the balance heuristic: each pose `x` becomes
+/// `x′ ~ p(x′ | x, a)` (the same draws as [`pipeline::propagate_with`]) and its log weight gains
+/// `ln ℓ − ln((1 − φ) ℓ + φ q̄(x′))`, where `ℓ` is the pair's regular proposal factor: `p(x′ | x, a)` for approach
+/// 1, the belief tree at the ancestor `x` for approach 3 (module documentation).
+#[allow(clippy::too_many_arguments)]
+fn propagate_balanced<M: MotionModel, D: DualSampler>(
+    motion: &M,
+    density: Option<&dyn MotionDensity<Action = M::Action>>,
+    action: &M::Action,
+    approach: DualApproach,
+    tree: Option<&BeliefTree>,
+    dual: &D,
+    dprep: &D::Prepared,
+    mix: MixtureWeights,
+    poses: PosesMut<'_>,
+    log_w: &mut [f64],
+    streams: &mut [Rng],
+) {
+    for_each_chunk(poses, log_w, streams, |_, mut poses, w, rng| {
+        let n = w.len();
+        // The ancestors, and for approach 3 the tree's density at them, before the motion overwrites them.
+        let mut from = [[0.0f64; CHUNK]; 3];
+        let mut log_l = [0.0f64; CHUNK];
+        for i in 0..n {
+            let p = poses.get(i);
+            (from[0][i], from[1][i], from[2][i]) = (p.x, p.y, p.theta);
+            if approach == DualApproach::Three {
+                log_l[i] = tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&p));
+            }
+        }
+        motion.sample(action, poses.reborrow(), rng);
+        for (i, w) in w.iter_mut().enumerate() {
+            let to = poses.get(i);
+            if approach == DualApproach::One {
+                let anc = Pose2 { x: from[0][i], y: from[1][i], theta: from[2][i] };
+                log_l[i] = density.map_or(f64::NEG_INFINITY, |m| m.log_density(&to, &anc, action));
+            }
+            let q = dual.log_density(dprep, &to).unwrap_or(f64::NEG_INFINITY);
+            let v = *w + log_l[i] - log_add_exp(mix.log_1m_phi + log_l[i], mix.log_phi + q);
+            *w = if v.is_nan() || v == f64::INFINITY { f64::NEG_INFINITY } else { v };
+        }
+    });
 }
 
 /// Moves `k` uniformly chosen slots to the end of the set (partial Fisher–Yates), so that the last `k` slots are a

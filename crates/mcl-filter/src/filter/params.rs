@@ -123,7 +123,7 @@ pub enum DualApproach {
 /// - dual sample (eqs. 19, 21, 26): `π(o) · π(x′ | a) · b` (π(x′ | a) appears in approach 3 only; it is 1 for the
 ///   odometry model and for any motion that is a rigid transform plus noise, since then `∫ p(x′ | x, a) dx = 1`).
 ///
-/// `π(o) = ∫ p(o | x) dx` is unknown in general. Two ways to supply it:
+/// `π(o) = ∫ p(o | x) dx` is unknown in general. The weightings:
 ///
 /// - [`DualWeighting::Constant`]: the article's choice, "we approximate π(o)π(x′|a) by a constant": dual weight
 ///   `c · b`, with `ln c` given.
@@ -132,21 +132,26 @@ pub enum DualApproach {
 ///   target/proposal ratio for *any* proposal density q̄ (the proposal of the pair is `q̄(x′) · Bel(x)` in approach
 ///   1, `q̄(x′)` in approach 2, `q̄(x′) · p(x′ | x, a) / π(x′ | a)` in approach 3), so it stays right when the
 ///   sampler is only approximate, as long as it knows its own density ([`crate::DualSampler::log_density`]).
-/// - [`DualWeighting::Auto`]: `PerSample` when the sampler knows its density, `Constant` otherwise (the default:
-///   the per-sample form needs no tuning and stays right for approximate samplers, whereas a good constant is the
-///   unknown π(o), which for range sensors changes by many orders of magnitude from one reading to the next).
-/// - [`DualWeighting::Balance`] (beyond the article; Veach and Guibas 1995, "balance heuristic"): every sample,
-///   regular or dual, is weighted by target over the *whole* mixture proposal,
-///   `p(o | x′) · b_pred(x′) / ((1 − φ) · b_pred(x′) + φ · q̄(x′))`. It needs both proposal densities at every
-///   sample: q̄ from the sampler, and the predictive density of the regular samples, which approach 2's tree
-///   `b_pred` approximates. Assumptions, checked when validating: Mixture-MCL with approach 2, and resampling at
-///   every step (so the regular samples are draws from the predictive belief, whose density the tree estimates);
-///   the sampler must know its density (checked at each step).
+/// - [`DualWeighting::Balance`] (beyond the article; Veach and Guibas 1995, "balance heuristic"): every Mixture-MCL
+///   sample, regular or dual, is weighted by target over the density of the *whole* mixture proposal, so that its
+///   weight no longer depends on which of the two proposals drew it: `p(o | x′) · ℓ / ((1 − φ) ℓ + φ q̄(x′))`, with
+///   `ℓ` the regular proposal's factor (approach 1: `p(x′ | x, a)` at the slot's particle; approach 2: the
+///   predictive tree at x′; approach 3: the belief tree at the predecessor, the ancestor of a regular sample or the
+///   backward sample of a dual one; see the filter's module documentation). Every weight is then at most
+///   `p(o | x′) / (1 − φ)`, and a dual sample inside the belief weighs what a regular sample there weighs instead of
+///   `b / q̄` times that. It needs q̄ at every sample (the sampler must know its density, checked at each step) and,
+///   for approaches 2 and 3, regular samples drawn from the belief: a step that does not resample uses `PerSample`.
+///   Other algorithms than Mixture-MCL use `PerSample` (with φ = 1 the two coincide).
+/// - [`DualWeighting::Auto`] (the default): `Balance` for Mixture-MCL and `PerSample` for the others when the
+///   sampler knows its density, `Constant` otherwise. Neither needs tuning, and both stay right for approximate
+///   samplers, whereas a good constant is the unknown π(o), which for range sensors changes by many orders of
+///   magnitude from one reading to the next.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum DualWeighting {
-    /// `PerSample` if the dual sampler knows its density, else `Constant { log_c }`.
+    /// `Balance` (Mixture-MCL) or `PerSample` (the others) if the dual sampler knows its density, else
+    /// `Constant { log_c }`.
     Auto {
         /// ln c used when the sampler does not know its density.
         log_c: f64,
@@ -158,7 +163,7 @@ pub enum DualWeighting {
     },
     /// Dual weight `b · p(o | x′) / q̄(x′)`; the step fails if the sampler does not know q̄.
     PerSample,
-    /// Every sample weighted by target / full mixture proposal (Mixture-MCL with approach 2 only).
+    /// Every sample weighted by target / full mixture proposal (Mixture-MCL, any approach).
     Balance,
 }
 
@@ -166,6 +171,22 @@ impl Default for DualWeighting {
     fn default() -> Self {
         DualWeighting::Auto { log_c: 0.0 }
     }
+}
+
+/// How much of the posterior Mixture-MCL's dual samples may carry after a step (see the filter's module
+/// documentation, "How one dual sample can carry the whole set").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum DualShare {
+    /// All samples normalised together, as Table 3 does: the dual samples carry whatever their weights say.
+    Joint,
+    /// Normalised together, but the weight the dual samples owe to the belief tree's uniform floor (the prior mass
+    /// ε that the tree spreads over the whole root box, the only prior the belief gives to places it does not
+    /// cover) is capped at their share of the slots, `k / n` (about φ). Dual samples inside the belief's support
+    /// keep their weights. Dual approach 1 has no floor, so the rule never acts there.
+    #[default]
+    CapFloor,
 }
 
 /// Everything a user sets, with the names of ROS nav2_amcl where the concept is the same. Validate it into a
@@ -185,6 +206,8 @@ pub struct FilterParams {
     pub dual_approach: Option<DualApproach>,
     /// How dual weights are made comparable with regular ones.
     pub dual_weighting: DualWeighting,
+    /// How much of the posterior the dual samples may owe to the belief's uniform floor (Mixture-MCL).
+    pub dual_share: DualShare,
     /// The resampling scheme.
     pub resample_method: ResampleMethod,
     /// Selective resampling: resample when ESS < threshold · n; 1 resamples every step (the article's tables), 0
@@ -232,6 +255,7 @@ impl Default for FilterParams {
             mixing_ratio: 0.1,
             dual_approach: None,
             dual_weighting: DualWeighting::default(),
+            dual_share: DualShare::default(),
             resample_method: ResampleMethod::Systematic,
             resample_threshold: 1.0,
             random_fraction: 0.05,
@@ -454,19 +478,6 @@ impl FilterParams {
         } else {
             None
         };
-        if self.dual_weighting == DualWeighting::Balance {
-            if !matches!(sampling, Sampling::Mixture { approach: DualApproach::Two, .. }) {
-                return Err(ParamsError::Combination(
-                    "dual_weighting balance needs Mixture-MCL with approach 2 (its tree estimates the predictive \
-                     density of the regular samples)",
-                ));
-            }
-            if self.resample_threshold < 1.0 {
-                return Err(ParamsError::Combination(
-                    "dual_weighting balance needs resample_threshold = 1 (regular samples drawn from the predictive)",
-                ));
-            }
-        }
         let anytime = match self.anytime_budget_us {
             None => None,
             Some(b) => {
@@ -610,17 +621,6 @@ mod tests {
             },
             FilterParams { algorithm: Algorithm::Kld, anytime_budget_us: Some(1000.0), ..Default::default() },
             FilterParams { algorithm: Algorithm::Mixture2, anytime_budget_us: Some(1000.0), ..Default::default() },
-            FilterParams {
-                algorithm: Algorithm::Mixture,
-                dual_weighting: DualWeighting::Balance,
-                ..Default::default()
-            },
-            FilterParams {
-                algorithm: Algorithm::Mixture2,
-                dual_weighting: DualWeighting::Balance,
-                resample_threshold: 0.5,
-                ..Default::default()
-            },
         ];
         for p in bad {
             assert!(matches!(p.validate(), Err(ParamsError::Combination(_))), "{p:?}");
@@ -633,6 +633,17 @@ mod tests {
         .validate()
         .unwrap();
         assert_eq!(cfg.sampling(), Sampling::Mixture { approach: DualApproach::One, phi: 0.1 });
+        // The balance heuristic applies to Mixture-MCL with any approach and resampling policy (a step that does
+        // not resample falls back to per-sample weights); other algorithms accept it and use per-sample weights.
+        for (algorithm, threshold) in [(Algorithm::Mixture, 1.0), (Algorithm::Mixture2, 0.5), (Algorithm::Mcl, 1.0)] {
+            let p = FilterParams {
+                algorithm,
+                dual_weighting: DualWeighting::Balance,
+                resample_threshold: threshold,
+                ..Default::default()
+            };
+            assert!(p.validate().is_ok(), "{p:?}");
+        }
         let kld = FilterParams { algorithm: Algorithm::Kld, ..Default::default() }.validate().unwrap();
         assert!((kld.kld().unwrap().z - 2.326_347_874_040_841).abs() < 1e-9);
     }

@@ -12,8 +12,57 @@ pub enum UsedWeighting {
     Constant(f64),
     /// `b · p(o | x′) / q̄(x′)`.
     PerSample,
-    /// The balance heuristic over the mixture proposal (approach 2).
+    /// The balance heuristic: every sample divided by the density of the whole mixture proposal.
     Balance,
+}
+
+/// The kind of a sample in one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SampleKind {
+    /// Resampled and propagated by the motion model.
+    #[default]
+    Regular,
+    /// Drawn from the uniform proposal (mcl-random, augmented).
+    Random,
+    /// Drawn from the dual sampler.
+    Dual,
+    /// Replaced by sensor resetting.
+    SensorReset,
+}
+
+/// The factors of one dual sample's importance weight, as logarithms (see the filter's module documentation).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DualFactors {
+    /// Its normalised weight in the posterior.
+    pub weight: f64,
+    /// `ln b`: the prior factor of the dual approach (approach 1: `ln p(x′ | x, a)` plus the slot's prior weight
+    /// relative to `1/n`; approach 2: the predictive tree at x′; approach 3: the tree of `Bel(x_{t−1})` at the
+    /// backward sample x).
+    pub log_prior: f64,
+    /// `ln p(o | x′)`.
+    pub log_likelihood: f64,
+    /// `ln q̄(x′)`, if the sampler knows its density.
+    pub log_proposal: Option<f64>,
+}
+
+/// Where the posterior's weight went in one step: the share of each kind of sample and the heaviest sample.
+/// Computed from the normalised weights at the end of the step (before a re-initialisation).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WeightDiagnostics {
+    /// Total normalised weight carried by the dual samples (0 without dual samples).
+    pub dual_weight: f64,
+    /// The dual samples' total weight had all samples been normalised together (before [`crate::DualShare`]).
+    pub dual_weight_joint: f64,
+    /// The part of it owed to the belief's uniform floor, `ε / V` of the prior factor `b` (before the rule).
+    pub floor_weight_joint: f64,
+    /// Effective sample size of the dual samples alone, `(Σ w)² / Σ w²` over them (0 without dual samples).
+    pub dual_ess: f64,
+    /// The largest normalised weight of any sample.
+    pub max_weight: f64,
+    /// The kind of the sample carrying it.
+    pub max_weight_kind: SampleKind,
+    /// The heaviest dual sample and its factors, if dual samples were drawn.
+    pub heaviest_dual: Option<DualFactors>,
 }
 
 /// What the filter did about a degenerate or failing update.
@@ -85,6 +134,8 @@ pub struct StepReport {
     pub injection_probability: f64,
     /// KLD-sampling: number of occupied histogram bins (0 without KLD).
     pub kld_bins: usize,
+    /// How the posterior's weight splits between the kinds of samples, and the heaviest samples.
+    pub weights: WeightDiagnostics,
     /// Timing.
     pub timing: StepTiming,
 }
