@@ -15,7 +15,8 @@
 
 mod common;
 use common::*;
-use mcl_filter::{Algorithm, DualApproach, DualWeighting};
+use mcl_filter::toy::ToyDual;
+use mcl_filter::{Algorithm, DualApproach, DualShare, DualWeighting};
 
 /// The particle counts and runs per count.
 const SIZES: &[(usize, u64)] = &[(100, 16), (1000, 8), (10_000, 4), (100_000, 2)];
@@ -29,13 +30,14 @@ struct Case {
     algorithm: Algorithm,
     approach: Option<DualApproach>,
     weighting: DualWeighting,
+    share: DualShare,
     /// Efficiency constants of the mean and variance errors.
     c_mean: f64,
     c_var: f64,
 }
 
 fn case(name: &'static str, algorithm: Algorithm, approach: Option<DualApproach>, c_mean: f64, c_var: f64) -> Case {
-    Case { name, algorithm, approach, weighting: DualWeighting::default(), c_mean, c_var }
+    Case { name, algorithm, approach, weighting: DualWeighting::default(), share: DualShare::default(), c_mean, c_var }
 }
 
 /// Runs one case at every size; returns the errors per size.
@@ -50,6 +52,7 @@ fn run<M: mcl_filter::MotionDensity<Action = [f64; 3]> + mcl_filter::BackwardMot
         .map(|&(m, runs)| {
             let mut p = params(c.algorithm, c.approach, m);
             p.dual_weighting = c.weighting;
+            p.dual_share = c.share;
             (m, compare(&p, motion, toy, STEPS, runs, SEED))
         })
         .collect()
@@ -107,6 +110,34 @@ fn mcl_and_mixture_mcl_approach_the_kalman_posterior() {
         weighting: DualWeighting::Constant { log_c: 0.0 },
         ..case("mixture, constant c = 1", Algorithm::Mixture, None, 20.0, 30.0)
     });
+    // The article's weighting: per-sample dual weights, every sample normalised together.
+    for (name, algorithm, approach) in [
+        ("mixture (approach 1), per-sample joint", Algorithm::Mixture, Some(DualApproach::One)),
+        ("mixture2 (approach 2), per-sample joint", Algorithm::Mixture2, None),
+        ("mixture (approach 3), per-sample joint", Algorithm::Mixture, None),
+    ] {
+        cases.push(article(case(name, algorithm, approach, 20.0, 30.0)));
+    }
+    check_all(&cases, &toy, SIZES);
+}
+
+/// A case with the article's weighting: per-sample dual weights, joint normalisation.
+fn article(c: Case) -> Case {
+    Case { weighting: DualWeighting::PerSample, share: DualShare::Joint, ..c }
+}
+
+#[test]
+fn mixture_mcl_with_a_broad_dual_sampler_approaches_the_kalman_posterior() {
+    // An approximate sampler three times broader than the likelihood, which knows its density: the dual weights
+    // stay exact importance weights with either weighting.
+    let mut toy = Toy::new(Q, R);
+    toy.dual = ToyDual::new(R.map(|r| 3.0 * r)).unwrap();
+    let cases = [
+        case("mixture (approach 3), broad", Algorithm::Mixture, None, 20.0, 30.0),
+        case("mixture2 (approach 2), broad", Algorithm::Mixture2, None, 20.0, 30.0),
+        article(case("mixture (approach 3), broad, article", Algorithm::Mixture, None, 20.0, 30.0)),
+        article(case("mixture2 (approach 2), broad, article", Algorithm::Mixture2, None, 20.0, 30.0)),
+    ];
     check_all(&cases, &toy, SIZES);
 }
 
@@ -120,6 +151,7 @@ fn dual_mcl_with_belief_trees_approaches_the_kalman_posterior() {
         // checked where the tree resolves the likelihood's scale.
         Case {
             weighting: DualWeighting::Balance,
+            share: DualShare::Joint,
             ..case("mixture2, balance heuristic", Algorithm::Mixture2, None, 25.0, 30.0)
         },
     ];
