@@ -160,8 +160,8 @@
 //! # Memory
 //!
 //! The filter keeps its particles (24 bytes of pose and 8 of log weight each), one `u32` of scratch per particle
-//! (copy counts during resampling, then flags of zeroed samples during the correction), 16 bytes per dual sample
-//! (its prior factor and proposal density, for the floor rule and the report), one random stream per chunk,
+//! (copy counts during resampling, then flags of zeroed samples during the correction), 8 bytes per dual sample
+//! (its prior factor and proposal density in single precision, for the floor rule and the report), one random stream per chunk,
 //! the belief tree (dual approaches 2 and 3; built in place by reordering the particles, so only its nodes count,
 //! about 10 bytes per particle) and the KLD bins (fixed by the root box). [`ParticleFilter::memory`]
 //! reports each part.
@@ -224,7 +224,7 @@ pub enum InitError {
 pub struct MemoryUse {
     /// Poses and log weights (32 bytes per particle of capacity).
     pub particles: usize,
-    /// Per-particle scratch (4 bytes per particle of capacity) and the dual samples' factors (16 bytes per dual
+    /// Per-particle scratch (4 bytes per particle of capacity) and the dual samples' factors (8 bytes per dual
     /// sample).
     pub scratch: usize,
     /// Per-chunk random streams and partial sums.
@@ -259,7 +259,7 @@ pub struct ParticleFilter {
     /// The kinds of sample in the step's ranges of the set, with the offset of each dual range in `dual_aux`.
     kinds: Vec<(Range<usize>, SampleKind, usize)>,
     /// Per dual sample of the step: `ln b` (the approach's prior factor) and `ln q̄(x′)`, for the report.
-    dual_aux: Vec<[f64; 2]>,
+    dual_aux: Vec<[f32; 2]>,
 }
 
 /// Where each kind of sample lives in the set during one prediction and correction.
@@ -380,7 +380,7 @@ impl ParticleFilter {
         MemoryUse {
             particles: self.set.memory_bytes(),
             scratch: self.scratch.capacity() * std::mem::size_of::<u32>()
-                + self.dual_aux.capacity() * std::mem::size_of::<[f64; 2]>()
+                + self.dual_aux.capacity() * std::mem::size_of::<[f32; 2]>()
                 + self.kinds.capacity() * std::mem::size_of::<(Range<usize>, SampleKind, usize)>(),
             workspace: self.ws.memory_bytes(),
             tree: self.tree.as_ref().map_or(0, |t| t.memory_bytes()),
@@ -903,7 +903,7 @@ impl ParticleFilter {
             let d = layout.dual.clone();
             let aux_offset = self.dual_aux.len();
             self.kinds.push((d.clone(), SampleKind::Dual, aux_offset));
-            self.dual_aux.resize(aux_offset + d.len(), [f64::NEG_INFINITY, f64::NAN]);
+            self.dual_aux.resize(aux_offset + d.len(), [f32::NEG_INFINITY, f32::NAN]);
             let aux = &mut self.dual_aux[aux_offset..];
             let (x, y, th, w) = self.set.arrays_mut();
             let streams = self.ws.streams(d.len());
@@ -964,7 +964,7 @@ impl ParticleFilter {
                                 UsedWeighting::Balance => -log_add_exp(log_1m_phi + log_b, log_phi + log_q),
                             };
                         *w = if v.is_nan() || v == f64::INFINITY { f64::NEG_INFINITY } else { v };
-                        *aux = [base - slot_prior + log_b, log_q];
+                        *aux = [(base - slot_prior + log_b) as f32, log_q as f32];
                         poses.set(i, to);
                     }
                 },
@@ -1051,7 +1051,12 @@ impl ParticleFilter {
         diag.dual_weight_joint = (dual - total).exp();
         // A dual sample's weight splits in proportion to its prior factor b = (belief part) + ε / V: the floor part
         // is its weight times (ε / V) / b, the supported part the rest.
-        let log_f = |aux: &[f64; 2]| (log_floor - aux[0]).min(0.0);
+        // `ln b` is kept in single precision: a prior factor within its rounding (a relative 10⁻⁶ of ln b, padded to
+        // 10⁻⁴) of the floor is all floor, or the rounding would leave a spurious supported part.
+        let log_f = |aux: &[f32; 2]| {
+            let d = log_floor - f64::from(aux[0]);
+            if d > -1e-4 * log_floor.abs().max(1.0) { 0.0 } else { d }
+        };
         let (mut floor, mut supported) = (f64::NEG_INFINITY, rest);
         for (range, kind, offset) in &self.kinds {
             if *kind == SampleKind::Dual {
@@ -1131,7 +1136,8 @@ impl ParticleFilter {
                 crate::particles::Poses::new(&[pose.x], &[pose.y], &[pose.theta]),
                 &mut ll,
             );
-            let [log_prior, log_q] = self.dual_aux.get(a).copied().unwrap_or([f64::NAN, f64::NAN]);
+            let [log_prior, log_q] =
+                self.dual_aux.get(a).map_or([f64::NAN, f64::NAN], |&[b, q]| [f64::from(b), f64::from(q)]);
             out.heaviest_dual = Some(DualFactors {
                 weight: if lw.is_finite() { lw.exp() } else { 0.0 },
                 log_prior,
