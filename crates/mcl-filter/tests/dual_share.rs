@@ -2,13 +2,14 @@
 //! sample can carry the whole set").
 //!
 //! Two cases built from the toy models, each run with the article's weighting (per-sample dual weights, all samples
-//! normalised together) and with the default (the balance heuristic, the floor-supported weight capped at the dual
-//! samples' share), with the same seeds, so both see the same samples and only the weights differ:
+//! normalised together) and with the default (the balance heuristic for approach 2, dual weights truncated at the
+//! balance heuristic's bound for approaches 1 and 3, and the floor-supported weight capped at the dual samples'
+//! share), with the same seeds, so both see the same samples and only the weights differ:
 //!
 //! - a tight belief and a broad approximate dual sampler that knows its density: the rare dual sample whose
 //!   backward sample lands in the belief gets `b / q̄` times the weight of a regular sample at the same place, and
-//!   with the article's weighting it carries almost the whole set; the balance heuristic gives it the weight of a
-//!   regular sample there;
+//!   with the article's weighting it carries almost the whole set; the balance heuristic and the truncation give it
+//!   about the weight of a regular sample there;
 //! - an outlier reading far from a tight belief: the dual samples, whose prior factor is the belief tree's uniform
 //!   floor alone, take the whole posterior in one step with the article's weighting; with the cap they carry a tenth
 //!   of it, and the next readings decide (a real kidnapping is followed, an outlier forgotten).
@@ -29,7 +30,8 @@ const SEED: u64 = 20_260_311;
 enum Rule {
     /// Per-sample dual weights `b · p(o | x′) / q̄(x′)`, all samples normalised together (Table 3).
     Article,
-    /// The defaults: the balance heuristic, the floor-supported weight capped.
+    /// The defaults: the balance heuristic (approach 2) or truncated dual weights (approaches 1 and 3), the
+    /// floor-supported weight capped.
     Default,
 }
 
@@ -196,7 +198,11 @@ fn the_balance_heuristic_needs_a_resampled_set_with_approaches_2_and_3() {
     let toy = Toy::new([0.05, 0.05, 0.02], [0.5, 0.5, 0.2]);
     let ctx = StepContext::new(&toy.motion, &toy.sensor, &toy.uniform, arena()).with_dual(&toy.dual);
     for approach in [DualApproach::One, DualApproach::Two, DualApproach::Three] {
-        let params = FilterParams { resample_threshold: 0.7, ..mixture(Rule::Default, approach, 1000) };
+        let params = FilterParams {
+            resample_threshold: 0.7,
+            dual_weighting: DualWeighting::Balance,
+            ..mixture(Rule::Default, approach, 1000)
+        };
         let mut filter = ParticleFilter::with_rng(params.validate().unwrap(), seeded_for(SEED, 4, 0));
         let mut world = seeded_for(SEED, 5, 0);
         let mut truth = Pose2::new(4.0, 4.0, 0.0);

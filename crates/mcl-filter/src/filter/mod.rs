@@ -50,9 +50,9 @@
 //! Mixture-MCL draws each slot from one of two proposals, the regular one with probability `1 − φ` and the dual
 //! one with probability `φ`, so every sample is a draw from their mixture, and the importance weight of any sample
 //! can be taken against the mixture instead of against the proposal that happened to draw it (Veach and Guibas'
-//! balance heuristic; [`DualWeighting::Balance`], the default through [`DualWeighting::Auto`]). Over the pairs
-//! `(x, x′)` of predecessor and pose, with `ℓ` the pair's density under the regular proposal divided by its common
-//! factor with the target:
+//! balance heuristic; [`DualWeighting::Balance`], the default for approach 2 through [`DualWeighting::Auto`]).
+//! Over the pairs `(x, x′)` of predecessor and pose, with `ℓ` the pair's density under the regular proposal
+//! divided by its common factor with the target:
 //!
 //! | approach | `ℓ` | log weight of every sample, regular or dual |
 //! | --- | --- | --- |
@@ -91,6 +91,8 @@
 //!    for the many misses) but `D` then rests on a single sample, the effective sample size is about one, and the
 //!    set collapses onto that sample at the next resampling, wherever in the cluster's neighbourhood it lies.
 //!    The balance heuristic removes this case: such a sample weighs what a regular sample there weighs.
+//!    [`DualWeighting::Truncated`], the default for approaches 1 and 3, caps `b / q̄` at `1 / (1 − φ)`, the
+//!    balance heuristic's largest factor, which removes it too and leaves every regular weight as it is.
 //! 2. **A reading the belief explains badly.** Away from the belief, the tree's density is its uniform floor,
 //!    `b = ε / V` (ε = [`mcl_density_tree::BeliefTreeConfig::prior_weight`], V the root box's volume), and a dual
 //!    sample weighs `(ε / V) · p(o | x′) / q̄(x′)`. A range sensor's likelihood is a product over tens of beams, so
@@ -679,11 +681,18 @@ impl ParticleFilter {
                     // Only Mixture-MCL mixes two proposals; with φ = 1 the balance heuristic is the per-sample weight.
                     DualWeighting::Balance if !mixture => UsedWeighting::PerSample,
                     DualWeighting::Balance => UsedWeighting::Balance,
+                    DualWeighting::Truncated if !known => return Err(StepError::UnknownDualDensity),
+                    DualWeighting::Truncated if !mixture => UsedWeighting::PerSample,
+                    DualWeighting::Truncated => UsedWeighting::Truncated,
                     DualWeighting::Constant { log_c } => UsedWeighting::Constant(log_c),
-                    DualWeighting::Auto { log_c } => match (known, mixture) {
-                        (true, true) => UsedWeighting::Balance,
-                        (true, false) => UsedWeighting::PerSample,
-                        (false, _) => UsedWeighting::Constant(log_c),
+                    // The balance heuristic where its regular factor is the predictive tree (approach 2); with
+                    // approach 3 its factor is the belief tree at the ancestors, which a small set estimates
+                    // too coarsely (see `DualWeighting::Auto`), so approaches 1 and 3 truncate instead.
+                    DualWeighting::Auto { log_c } => match (known, mixture, self.config.dual_approach()) {
+                        (true, true, Some(DualApproach::Two)) => UsedWeighting::Balance,
+                        (true, true, _) => UsedWeighting::Truncated,
+                        (true, false, _) => UsedWeighting::PerSample,
+                        (false, _, _) => UsedWeighting::Constant(log_c),
                     },
                 })
             }
@@ -962,6 +971,8 @@ impl ParticleFilter {
                                 UsedWeighting::Constant(log_c) => log_c,
                                 UsedWeighting::PerSample => -log_q,
                                 UsedWeighting::Balance => -log_add_exp(log_1m_phi + log_b, log_phi + log_q),
+                                // ln b − ln q̄ capped at −ln(1 − φ); the factor ln b is added above.
+                                UsedWeighting::Truncated => -log_q.max(log_b + log_1m_phi),
                             };
                         *w = if v.is_nan() || v == f64::INFINITY { f64::NEG_INFINITY } else { v };
                         *aux = [(base - slot_prior + log_b) as f32, log_q as f32];
@@ -1185,7 +1196,7 @@ impl ParticleFilter {
                         let to = dual.sample(dprep, rng);
                         let factor = match weighting {
                             UsedWeighting::Constant(log_c) => log_c,
-                            UsedWeighting::PerSample | UsedWeighting::Balance => {
+                            UsedWeighting::PerSample | UsedWeighting::Balance | UsedWeighting::Truncated => {
                                 -dual.log_density(dprep, &to).unwrap_or(f64::INFINITY)
                             }
                         };

@@ -142,16 +142,26 @@ pub enum DualApproach {
 ///   `b / q̄` times that. It needs q̄ at every sample (the sampler must know its density, checked at each step) and,
 ///   for approaches 2 and 3, regular samples drawn from the belief: a step that does not resample uses `PerSample`.
 ///   Other algorithms than Mixture-MCL use `PerSample` (with φ = 1 the two coincide).
-/// - [`DualWeighting::Auto`] (the default): `Balance` for Mixture-MCL and `PerSample` for the others when the
-///   sampler knows its density, `Constant` otherwise. Neither needs tuning, and both stay right for approximate
-///   samplers, whereas a good constant is the unknown π(o), which for range sensors changes by many orders of
-///   magnitude from one reading to the next.
+/// - [`DualWeighting::Truncated`] (truncated importance sampling): `PerSample`, except that a dual sample's factor
+///   `b / q̄(x′)` is capped at `1 / (1 − φ)`, the largest factor the balance heuristic gives any sample. It removes
+///   the case where one dual sample inside a tight belief weighs `b / q̄` regular samples (the filter's module
+///   documentation) without touching the regular samples' weights. The cap acts only where the belief is denser
+///   than the sampler, i.e. where the regular samples already cover the posterior; the bias it leaves is the
+///   dual set's shortfall there.
+/// - [`DualWeighting::Auto`] (the default): when the sampler knows its density, `Balance` for Mixture-MCL with
+///   approach 2, `Truncated` for Mixture-MCL with approaches 1 and 3, and `PerSample` for the other algorithms;
+///   `Constant` otherwise. None needs tuning, and all stay right for approximate samplers, whereas a good constant
+///   is the unknown π(o), which for range sensors changes by many orders of magnitude from one reading to the
+///   next. Approach 3 does not use `Balance` by default: its regular factor is the belief tree at the ancestors,
+///   and with small sets (50 samples, landmark global localisation) that estimate is coarse enough to slow
+///   convergence (docs/experiments.md, "Dual weights").
+/// - [`DualShare`] bounds, separately, what the belief's uniform floor can give the dual samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum DualWeighting {
-    /// `Balance` (Mixture-MCL) or `PerSample` (the others) if the dual sampler knows its density, else
-    /// `Constant { log_c }`.
+    /// `Balance` (Mixture-MCL, approach 2), `Truncated` (Mixture-MCL, approaches 1 and 3) or `PerSample` (the
+    /// other algorithms) if the dual sampler knows its density, else `Constant { log_c }`.
     Auto {
         /// ln c used when the sampler does not know its density.
         log_c: f64,
@@ -165,6 +175,10 @@ pub enum DualWeighting {
     PerSample,
     /// Every sample weighted by target / full mixture proposal (Mixture-MCL, any approach).
     Balance,
+    /// `PerSample` with every dual weight capped at the balance heuristic's bound `p(o | x′) / (1 − φ)` times the
+    /// slot's prior weight: a dual sample never weighs more than about one regular sample at the same pose
+    /// (Mixture-MCL; the other algorithms use `PerSample`).
+    Truncated,
 }
 
 impl Default for DualWeighting {

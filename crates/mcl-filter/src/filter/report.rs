@@ -14,6 +14,8 @@ pub enum UsedWeighting {
     PerSample,
     /// The balance heuristic: every sample divided by the density of the whole mixture proposal.
     Balance,
+    /// `PerSample` with each dual factor `b / q̄` capped at `1 / (1 − φ)`.
+    Truncated,
 }
 
 /// The kind of a sample in one step.
