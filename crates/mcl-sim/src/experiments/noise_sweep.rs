@@ -269,7 +269,8 @@ impl<'a> Table<'a> {
         let pick = |f: &dyn Fn(&Line) -> bool| lines.iter().copied().filter(|l| f(l)).collect::<Vec<_>>();
         // Fig. 13's caption: the thick line is the second approach, the thin line the third.
         let second = |l: &Line| l.algorithm == Algorithm::Mixture2;
-        let figures: [(&str, &str, Vec<&Line>, &dyn Fn(&Line) -> bool); 4] = [
+        type Figure<'a> = (&'a str, &'a str, Vec<&'a Line>, &'a dyn Fn(&Line) -> bool);
+        let figures: [Figure; 4] = [
             ("fig10", "Fig. 10: MCL", pick(&|l| l.algorithm == Algorithm::Mcl && l.particles == 1000), &mixture),
             ("fig12", "Fig. 12: dual MCL", pick(&|l| l.algorithm == Algorithm::Dual), &mixture),
             (
