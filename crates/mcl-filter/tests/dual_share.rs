@@ -2,9 +2,9 @@
 //! sample can carry the whole set").
 //!
 //! Two cases built from the toy models, each run with the article's weighting (per-sample dual weights, all samples
-//! normalised together) and with the default (the balance heuristic for approach 2, dual weights truncated at the
-//! balance heuristic's bound for approaches 1 and 3, and the floor-supported weight capped at the dual samples'
-//! share), with the same seeds, so both see the same samples and only the weights differ:
+//! normalised together) and with the default (the balance heuristic, the floor-supported weight capped at the dual
+//! samples' share), and case 1 also with dual weights truncated at the balance heuristic's bound, with the same
+//! seeds, so all see the same samples and only the weights differ:
 //!
 //! - a tight belief and a broad approximate dual sampler that knows its density: the rare dual sample whose
 //!   backward sample lands in the belief gets `b / q̄` times the weight of a regular sample at the same place, and
@@ -30,9 +30,10 @@ const SEED: u64 = 20_260_311;
 enum Rule {
     /// Per-sample dual weights `b · p(o | x′) / q̄(x′)`, all samples normalised together (Table 3).
     Article,
-    /// The defaults: the balance heuristic (approach 2) or truncated dual weights (approaches 1 and 3), the
-    /// floor-supported weight capped.
+    /// The defaults: the balance heuristic, the floor-supported weight capped.
     Default,
+    /// Per-sample dual weights truncated at the balance heuristic's bound, the floor-supported weight capped.
+    Truncated,
 }
 
 fn mixture(rule: Rule, approach: DualApproach, m: usize) -> FilterParams {
@@ -45,6 +46,7 @@ fn mixture(rule: Rule, approach: DualApproach, m: usize) -> FilterParams {
     match rule {
         Rule::Article => FilterParams { dual_weighting: DualWeighting::PerSample, dual_share: DualShare::Joint, ..p },
         Rule::Default => p,
+        Rule::Truncated => FilterParams { dual_weighting: DualWeighting::Truncated, ..p },
     }
 }
 
@@ -112,10 +114,14 @@ fn a_lucky_dual_sample_carries_the_set_only_with_the_articles_weighting() {
             );
             assert!(log_ratio > (r.n_regular as f64).ln(), "ln b − ln q̄ = {log_ratio}");
         }
-        let worst = default.iter().filter_map(|r| r.weights.heaviest_dual).map(|h| h.weight).fold(0.0, f64::max);
-        let worst_any = default.iter().map(|r| r.weights.max_weight).fold(0.0, f64::max);
-        println!("{approach:?}: default weighting, heaviest dual sample {worst:.3}, heaviest sample {worst_any:.3}");
-        assert!(worst < 0.1 && worst_any < 0.5, "{approach:?}: {worst}, {worst_any}");
+        for (name, reports) in
+            [("default", &default), ("truncated", &lucky_dual_trials(Rule::Truncated, approach, 1000))]
+        {
+            let worst = reports.iter().filter_map(|r| r.weights.heaviest_dual).map(|h| h.weight).fold(0.0, f64::max);
+            let worst_any = reports.iter().map(|r| r.weights.max_weight).fold(0.0, f64::max);
+            println!("{approach:?}: {name} weighting, heaviest dual sample {worst:.3}, heaviest sample {worst_any:.3}");
+            assert!(worst < 0.1 && worst_any < 0.5, "{approach:?}, {name}: {worst}, {worst_any}");
+        }
     }
 }
 
@@ -198,11 +204,7 @@ fn the_balance_heuristic_needs_a_resampled_set_with_approaches_2_and_3() {
     let toy = Toy::new([0.05, 0.05, 0.02], [0.5, 0.5, 0.2]);
     let ctx = StepContext::new(&toy.motion, &toy.sensor, &toy.uniform, arena()).with_dual(&toy.dual);
     for approach in [DualApproach::One, DualApproach::Two, DualApproach::Three] {
-        let params = FilterParams {
-            resample_threshold: 0.7,
-            dual_weighting: DualWeighting::Balance,
-            ..mixture(Rule::Default, approach, 1000)
-        };
+        let params = FilterParams { resample_threshold: 0.7, ..mixture(Rule::Default, approach, 1000) };
         let mut filter = ParticleFilter::with_rng(params.validate().unwrap(), seeded_for(SEED, 4, 0));
         let mut world = seeded_for(SEED, 5, 0);
         let mut truth = Pose2::new(4.0, 4.0, 0.0);

@@ -50,7 +50,7 @@
 //! Mixture-MCL draws each slot from one of two proposals, the regular one with probability `1 − φ` and the dual
 //! one with probability `φ`, so every sample is a draw from their mixture, and the importance weight of any sample
 //! can be taken against the mixture instead of against the proposal that happened to draw it (Veach and Guibas'
-//! balance heuristic; [`DualWeighting::Balance`], the default for approach 2 through [`DualWeighting::Auto`]).
+//! balance heuristic; [`DualWeighting::Balance`], the default through [`DualWeighting::Auto`]).
 //! Over the pairs `(x, x′)` of predecessor and pose, with `ℓ` the pair's density under the regular proposal
 //! divided by its common factor with the target:
 //!
@@ -91,8 +91,10 @@
 //!    for the many misses) but `D` then rests on a single sample, the effective sample size is about one, and the
 //!    set collapses onto that sample at the next resampling, wherever in the cluster's neighbourhood it lies.
 //!    The balance heuristic removes this case: such a sample weighs what a regular sample there weighs.
-//!    [`DualWeighting::Truncated`], the default for approaches 1 and 3, caps `b / q̄` at `1 / (1 − φ)`, the
-//!    balance heuristic's largest factor, which removes it too and leaves every regular weight as it is.
+//!    [`DualWeighting::Truncated`] caps `b / q̄` at `1 / (1 − φ)`, the balance heuristic's largest factor, which
+//!    removes it too and leaves every regular weight as it is. The balance heuristic does more: it also lowers a
+//!    regular sample's weight where the dual sampler proposes much more than the belief, which is where the
+//!    descendants of far dual samples stand in the updates after a bad reading (case 2 below).
 //! 2. **A reading the belief explains badly.** Away from the belief, the tree's density is its uniform floor,
 //!    `b = ε / V` (ε = [`mcl_density_tree::BeliefTreeConfig::prior_weight`], V the root box's volume), and a dual
 //!    sample weighs `(ε / V) · p(o | x′) / q̄(x′)`. A range sensor's likelihood is a product over tens of beams, so
@@ -685,14 +687,10 @@ impl ParticleFilter {
                     DualWeighting::Truncated if !mixture => UsedWeighting::PerSample,
                     DualWeighting::Truncated => UsedWeighting::Truncated,
                     DualWeighting::Constant { log_c } => UsedWeighting::Constant(log_c),
-                    // The balance heuristic where its regular factor is the predictive tree (approach 2); with
-                    // approach 3 its factor is the belief tree at the ancestors, which a small set estimates
-                    // too coarsely (see `DualWeighting::Auto`), so approaches 1 and 3 truncate instead.
-                    DualWeighting::Auto { log_c } => match (known, mixture, self.config.dual_approach()) {
-                        (true, true, Some(DualApproach::Two)) => UsedWeighting::Balance,
-                        (true, true, _) => UsedWeighting::Truncated,
-                        (true, false, _) => UsedWeighting::PerSample,
-                        (false, _, _) => UsedWeighting::Constant(log_c),
+                    DualWeighting::Auto { log_c } => match (known, mixture) {
+                        (true, true) => UsedWeighting::Balance,
+                        (true, false) => UsedWeighting::PerSample,
+                        (false, _) => UsedWeighting::Constant(log_c),
                     },
                 })
             }

@@ -148,20 +148,19 @@ pub enum DualApproach {
 ///   documentation) without touching the regular samples' weights. The cap acts only where the belief is denser
 ///   than the sampler, i.e. where the regular samples already cover the posterior; the bias it leaves is the
 ///   dual set's shortfall there.
-/// - [`DualWeighting::Auto`] (the default): when the sampler knows its density, `Balance` for Mixture-MCL with
-///   approach 2, `Truncated` for Mixture-MCL with approaches 1 and 3, and `PerSample` for the other algorithms;
-///   `Constant` otherwise. None needs tuning, and all stay right for approximate samplers, whereas a good constant
-///   is the unknown π(o), which for range sensors changes by many orders of magnitude from one reading to the
-///   next. Approach 3 does not use `Balance` by default: its regular factor is the belief tree at the ancestors,
-///   and with small sets (50 samples, landmark global localisation) that estimate is coarse enough to slow
-///   convergence (docs/experiments.md, "Dual weights").
+/// - [`DualWeighting::Auto`] (the default): when the sampler knows its density, `Balance` for Mixture-MCL and
+///   `PerSample` for the other algorithms; `Constant` otherwise. Neither needs tuning, and both stay right for
+///   approximate samplers, whereas a good constant is the unknown π(o), which for range sensors changes by many
+///   orders of magnitude from one reading to the next. With small sets (50 samples, landmark global
+///   localisation) `Truncated` is better for approach 3, whose balance factor is the belief tree at the ancestors;
+///   on real logs `Balance` is the safer one (docs/experiments.md, "Dual weights").
 /// - [`DualShare`] bounds, separately, what the belief's uniform floor can give the dual samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum DualWeighting {
-    /// `Balance` (Mixture-MCL, approach 2), `Truncated` (Mixture-MCL, approaches 1 and 3) or `PerSample` (the
-    /// other algorithms) if the dual sampler knows its density, else `Constant { log_c }`.
+    /// `Balance` (Mixture-MCL) or `PerSample` (the others) if the dual sampler knows its density, else
+    /// `Constant { log_c }`.
     Auto {
         /// ln c used when the sampler does not know its density.
         log_c: f64,
