@@ -67,15 +67,9 @@ pub(crate) fn for_each_chunk<F>(poses: PosesMut<'_>, log_w: &mut [f64], streams:
 where
     F: Fn(usize, PosesMut<'_>, &mut [f64], &mut Rng) + Sync,
 {
-    let PosesMut { x, y, theta } = poses;
-    x.par_chunks_mut(CHUNK)
-        .zip(y.par_chunks_mut(CHUNK))
-        .zip(theta.par_chunks_mut(CHUNK))
-        .zip(log_w.par_chunks_mut(CHUNK))
-        .zip(streams.par_iter_mut())
-        .enumerate()
-        .with_max_len(1)
-        .for_each(|(k, ((((x, y), theta), w), rng))| f(k, PosesMut { x, y, theta }, w, rng));
+    // A slice of `()` takes no memory, so the plain form is the one with an empty per-item slot.
+    let mut none = vec![(); log_w.len()];
+    for_each_chunk_aux(poses, log_w, &mut none, streams, |k, poses, w, _, rng| f(k, poses, w, rng));
 }
 
 /// [`for_each_chunk`] with one more per-item slice `aux` (same length as the poses), chunked alike.

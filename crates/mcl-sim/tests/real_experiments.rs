@@ -1,21 +1,25 @@
-//! The real-data experiments in quick mode (the fixtures of a clean clone): each writes its CSV with the columns of
-//! the brief, the figure, summary.md and manifest.json, caches what it trained or built, and resumes.
+//! The real-data experiments in quick mode (the data built into mcl, as on a clean clone): each writes its CSV with
+//! the columns docs/experiments.md describes, the figure, summary.md and manifest.json, caches what it trained or
+//! built, and resumes.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// A fresh output folder `…/out` inside a folder of its own, so that the experiment's `cache/` (beside its output
+/// folder) is this test's too.
 fn out_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mcl-real-exp-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    let root = std::env::temp_dir().join(format!("mcl-real-exp-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    root.join("out")
 }
 
 fn run_quick(name: &str, dir: &Path) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_mcl"))
         .args(["experiment", name, "--quick", "--out"])
         .arg(dir)
-        // The quick versions read only the repository's fixtures, whatever the data folder says.
-        .args(["--data", "/nonexistent"])
+        // No data folder: the quick versions run on the data built into mcl, as on a clean clone or an installed
+        // program.
+        .env_remove("MCL_DATA_DIR")
         .output()
         .expect("run mcl");
     assert!(out.status.success(), "mcl experiment {name} --quick failed:\n{}", String::from_utf8_lossy(&out.stderr));
@@ -73,9 +77,14 @@ fn real_tracking_quick() {
         }
     }
     assert!(value(&rows, "intel", "mcl", "relations_used") > 0.0);
-    // The learned samplers were cached and the Intel map written.
-    let cached: Vec<_> = std::fs::read_dir(dir.join("cache")).unwrap().filter_map(|e| e.ok()).collect();
-    assert_eq!(cached.len(), 2);
+    // The learned samplers were cached beside the output folder and the Intel map written into it.
+    // (The cache also holds the built-in data, unpacked.)
+    let cached: Vec<_> = std::fs::read_dir(dir.parent().unwrap().join("cache"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "tree"))
+        .collect();
+    assert_eq!(cached.len(), 2, "{cached:?}");
     assert!(dir.join("maps/intel-built.yaml").exists() && dir.join("maps/intel-built.pgm").exists());
     // A second run resumes: same CSV, nothing retrained.
     let before = std::fs::read_to_string(dir.join("real-tracking.csv")).unwrap();

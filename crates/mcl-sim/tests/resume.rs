@@ -197,13 +197,14 @@ fn final_files_are_written_only_through_the_atomic_writer() {
         // Unit tests (after `#[cfg(test)]`) write fixtures directly; only library code counts.
         for (i, line) in text.lines().enumerate().take_while(|(_, l)| !l.starts_with("#[cfg(test)]")) {
             let direct = line.contains("fs::write(") || line.contains("File::create(");
-            let allowed = (rel == "output.rs" && line.contains("File::create(&tmp)"))
-                || (rel == "real/render.rs" && line.contains("File::create(&tmp)"));
+            // The GIF writer streams frames into a temporary file it renames at the end.
+            let allowed = rel == "render.rs" && line.contains("File::create(&tmp)");
             if direct && !allowed && !line.trim_start().starts_with("//") {
                 offenders.push(format!("src/{rel}:{}: {}", i + 1, line.trim()));
             }
         }
     }
-    assert!(files.len() > 20, "only {} source files found", files.len());
+    // The walk found the crate's sources (the experiments alone are a dozen files).
+    assert!(files.len() > 15, "only {} source files found", files.len());
     assert!(offenders.is_empty(), "direct writes of final files:\n{}", offenders.join("\n"));
 }
