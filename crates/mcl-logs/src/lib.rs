@@ -64,7 +64,8 @@ pub use error::{LogError, LogErrorKind};
 pub use metrics::{
     Alignment, Association, AteReport, Convergence, ErrorStats, Evaluation, EvaluationConfig, MetricsError, PoseErrors,
     PosePair, RelationsConfig, RelationsReport, RpeDelta, RpeReport, absolute_trajectory_error, alignment_transform,
-    associate, convergence, evaluate, fraction_of_time_within, pose_errors, relations_error, relative_pose_error,
+    associate, convergence, evaluate, fraction_of_time_within, longest_time_beyond, pose_errors, relations_error,
+    relative_pose_error,
 };
 pub use model::{
     LaserOffset, LaserScan, Log, LogEvent, LogSummary, OdomReading, ScanStep, ScanSteps, TimeOrderPolicy, TimeReversal,
@@ -72,8 +73,8 @@ pub use model::{
 };
 pub use text::{GZIP_MAGIC, maybe_gunzip};
 pub use trajectory::{
-    Covariance3, FilterStats, INTEL_TIME_OFFSET, JoinRow, JoinTable, Relation, Trajectory, TrajectoryPoint,
-    parse_join_table, parse_relations, parse_trajectory, parse_tum, read_join_file, read_relations_file,
-    read_trajectory_file, read_tum_file, write_trajectory, write_tum,
+    Covariance3, FilterStats, INTEL_TIME_OFFSET, InterpolationError, JoinRow, JoinTable, Relation, Trajectory,
+    TrajectoryPoint, parse_join_table, parse_relations, parse_trajectory, parse_tum, read_join_file,
+    read_relations_file, read_trajectory_file, read_tum_file, write_trajectory, write_tum,
 };
 pub use writer::{CarmenWriter, CarmenWriterConfig, follows_flaser_convention};

@@ -23,7 +23,8 @@
 //! - **Time within d**: the share of the reference's time during which the position error is at most d, each pair
 //!   weighted by the time it stands for: half the gap to the previous pair plus half the gap to the next (first and
 //!   last pairs get one half gap), so the weights add up to the span of the pairs. With one pair, or a zero span,
-//!   every pair counts equally.
+//!   every pair counts equally. The **longest excursion** beyond d is the largest total weight of a stretch of
+//!   consecutive pairs (in time order) whose errors exceed d.
 //! - **Convergence** (global localisation): the first time after which the error stays at most the threshold
 //!   (e.g. 0.5 m) until the end; none when the last error exceeds it ("not localised at the end").
 
@@ -415,28 +416,56 @@ fn check_series(timestamps: &[f64], errors: &[f64], threshold: f64) -> Result<Ve
     Ok(order)
 }
 
+/// The time each pair of a series stands for, in time order (module docs, "Time within d"): `(index, weight)`.
+fn time_weights(timestamps: &[f64], order: &[usize]) -> Vec<(usize, f64)> {
+    let t: Vec<f64> = order.iter().map(|&i| timestamps[i]).collect();
+    let n = t.len();
+    let span = t[n - 1] - t[0];
+    order
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| {
+            let w = if n == 1 || span <= 0.0 {
+                1.0
+            } else {
+                let before = if k > 0 { t[k] - t[k - 1] } else { 0.0 };
+                let after = if k + 1 < n { t[k + 1] - t[k] } else { 0.0 };
+                0.5 * (before + after)
+            };
+            (i, w)
+        })
+        .collect()
+}
+
 /// Share of time (0 to 1) during which the error is at most `threshold`, time-weighted (module docs). A NaN error
 /// counts as not within.
 pub fn fraction_of_time_within(timestamps: &[f64], errors: &[f64], threshold: f64) -> Result<f64, MetricsError> {
     let order = check_series(timestamps, errors, threshold)?;
-    let t: Vec<f64> = order.iter().map(|&i| timestamps[i]).collect();
-    let n = t.len();
-    let span = t[n - 1] - t[0];
     let (mut within, mut total) = (0.0, 0.0);
-    for (k, &i) in order.iter().enumerate() {
-        let w = if n == 1 || span <= 0.0 {
-            1.0
-        } else {
-            let before = if k > 0 { t[k] - t[k - 1] } else { 0.0 };
-            let after = if k + 1 < n { t[k + 1] - t[k] } else { 0.0 };
-            0.5 * (before + after)
-        };
+    for (i, w) in time_weights(timestamps, &order) {
         total += w;
         if errors[i] <= threshold {
             within += w;
         }
     }
     Ok(within / total)
+}
+
+/// The longest excursion beyond `threshold`: of the stretches of consecutive pairs (in time order) whose error
+/// exceeds it, the largest total time, each pair weighted as in [`fraction_of_time_within`]; 0 when no error
+/// exceeds it. A NaN error counts as beyond.
+pub fn longest_time_beyond(timestamps: &[f64], errors: &[f64], threshold: f64) -> Result<f64, MetricsError> {
+    let order = check_series(timestamps, errors, threshold)?;
+    let (mut longest, mut current) = (0.0f64, 0.0);
+    for (i, w) in time_weights(timestamps, &order) {
+        if errors[i] <= threshold {
+            current = 0.0;
+        } else {
+            current += w;
+            longest = longest.max(current);
+        }
+    }
+    Ok(longest)
 }
 
 /// When global localisation converged.

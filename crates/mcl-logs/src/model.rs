@@ -232,6 +232,13 @@ impl Log {
         ScanSteps { events: self.events.iter(), previous: None, scan_idx: 0 }
     }
 
+    /// A log of this log's scans only, in order, the `i`-th with odometry pose `odometry[i]` (scans beyond the
+    /// poses are dropped): the same readings replayed with other odometry.
+    pub fn with_scan_odometry(&self, odometry: &[Pose2]) -> Log {
+        let events = self.scans().zip(odometry).map(|(s, &o)| LogEvent::Laser(LaserScan { odom_pose: o, ..s.clone() }));
+        Log { events: events.collect(), ..Log::default() }
+    }
+
     /// Total odometry path length over the scans, metres: the sum of the distances between consecutive scans'
     /// odometry poses.
     pub fn odometry_path_length(&self) -> f64 {

@@ -16,11 +16,13 @@
 //! `t1 t2 x y z roll pitch yaw`, the pose of the robot at t2 in the frame of the robot at t1.
 
 use crate::error::{LogError, LogErrorKind};
+use crate::model::{LaserScan, Log, LogEvent};
 use crate::text::{At, data_tokens, for_each_line};
 use mcl_geometry::Pose2;
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, Write};
 use std::path::Path;
+use thiserror::Error;
 
 /// Offset between the Intel relations file's absolute timestamps and the corrected Intel log's timestamps, seconds:
 /// absolute = corrected-log timestamp + this (data folder README).
@@ -281,6 +283,102 @@ impl JoinTable {
     /// The raw odometry poses as a trajectory.
     pub fn raw_odometry(&self) -> Trajectory {
         Trajectory::from_poses(self.rows.iter().map(|r| (r.timestamp, r.raw_odometry)))
+    }
+}
+
+/// Why corrected poses could not be interpolated between the rows of a join table.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum InterpolationError {
+    /// The table has no raw scan indices (the layout without them).
+    #[error("the join table has no raw scan indices (interpolation needs the 8-column layout)")]
+    NoRawIndex,
+    /// Fewer than two rows.
+    #[error("the join table has {0} row(s); interpolation needs at least two")]
+    TooFewRows(usize),
+    /// A row's raw scan index is not larger than the previous row's.
+    #[error("row {row}: raw scan index {index} does not increase")]
+    NotIncreasing {
+        /// The row (0-based).
+        row: usize,
+        /// Its index.
+        index: usize,
+    },
+    /// A row's raw scan index is not a scan of the raw log.
+    #[error("row {row}: raw scan index {index} is beyond the raw log's {scans} scans")]
+    OutOfRange {
+        /// The row (0-based).
+        row: usize,
+        /// Its index.
+        index: usize,
+        /// Scans in the raw log.
+        scans: usize,
+    },
+    /// A row's raw odometry is not the raw log's pose of its scan (another log, or another layout).
+    #[error("row {row}: raw odometry {table:?} differs from the raw log's pose {log:?} of scan {index}")]
+    RawMismatch {
+        /// The row (0-based).
+        row: usize,
+        /// Its raw scan index.
+        index: usize,
+        /// The table's raw pose.
+        table: Pose2,
+        /// The log's.
+        log: Pose2,
+    },
+}
+
+impl JoinTable {
+    /// A corrected pose for every raw scan from the first row's to the last row's, by spreading what odometry misses
+    /// between two consecutive rows linearly over the scans between them. For raw scan `j` between rows `k0` and
+    /// `k1` (raw poses `r`, corrected poses `c`):
+    ///
+    /// `c_j = c_k0 ⊕ (r_k0⁻¹ ⊕ r_j) ⊕ s·E`, with `s = (j − k0) / (k1 − k0)` and `E = (c_k0 ⊕ r_k0⁻¹ ⊕ r_k1)⁻¹ ⊕ c_k1`,
+    ///
+    /// where `s·E` scales the three components of `E`; so `c_j` is the row's corrected pose at every row. `raw` holds
+    /// the raw log's odometry pose of every scan; each row's raw pose must be the log's (within 0.1 mm and 0.1 mrad,
+    /// the files' printed precision). Returns `(raw scan index, corrected pose)` in scan order.
+    pub fn interpolate(&self, raw: &[Pose2]) -> Result<Vec<(usize, Pose2)>, InterpolationError> {
+        if self.rows.len() < 2 {
+            return Err(InterpolationError::TooFewRows(self.rows.len()));
+        }
+        let mut keys = Vec::with_capacity(self.rows.len());
+        for (row, r) in self.rows.iter().enumerate() {
+            let index = r.raw_index.ok_or(InterpolationError::NoRawIndex)?;
+            if keys.last().is_some_and(|&(prev, _)| index <= prev) {
+                return Err(InterpolationError::NotIncreasing { row, index });
+            }
+            let log = *raw.get(index).ok_or(InterpolationError::OutOfRange { row, index, scans: raw.len() })?;
+            let d = log.between(&r.raw_odometry);
+            if d.x.hypot(d.y) > 1e-4 || d.theta.abs() > 1e-4 {
+                return Err(InterpolationError::RawMismatch { row, index, table: r.raw_odometry, log });
+            }
+            keys.push((index, r.corrected));
+        }
+        let mut out = Vec::with_capacity(keys[keys.len() - 1].0 - keys[0].0 + 1);
+        for w in keys.windows(2) {
+            let ((k0, c0), (k1, c1)) = (w[0], w[1]);
+            let miss = c0.compose(&raw[k0].between(&raw[k1])).between(&c1);
+            for j in k0..k1 {
+                let s = (j - k0) as f64 / (k1 - k0) as f64;
+                let spread = Pose2::new(s * miss.x, s * miss.y, s * miss.theta);
+                out.push((j, c0.compose(&raw[k0].between(&raw[j])).compose(&spread)));
+            }
+        }
+        let (last, c) = keys[keys.len() - 1];
+        out.push((last, c));
+        Ok(out)
+    }
+
+    /// The scans of the raw log `raw` from the first row's to the last row's, each with its interpolated corrected
+    /// pose ([`JoinTable::interpolate`]) as its odometry pose: a dense corrected log.
+    pub fn dense_log(&self, raw: &Log) -> Result<Log, InterpolationError> {
+        let scans: Vec<&LaserScan> = raw.scans().collect();
+        let poses: Vec<Pose2> = scans.iter().map(|s| s.odom_pose).collect();
+        let events = self
+            .interpolate(&poses)?
+            .into_iter()
+            .map(|(j, c)| LogEvent::Laser(LaserScan { odom_pose: c, ..scans[j].clone() }));
+        Ok(Log { events: events.collect(), ..Log::default() })
     }
 }
 

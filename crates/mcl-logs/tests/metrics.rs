@@ -3,8 +3,8 @@
 use mcl_geometry::Pose2;
 use mcl_logs::{
     Alignment, Association, ErrorStats, EvaluationConfig, MetricsError, Relation, RelationsConfig, RpeDelta,
-    Trajectory, absolute_trajectory_error, associate, convergence, evaluate, fraction_of_time_within, relations_error,
-    relative_pose_error,
+    Trajectory, absolute_trajectory_error, associate, convergence, evaluate, fraction_of_time_within,
+    longest_time_beyond, relations_error, relative_pose_error,
 };
 
 /// A curvy reference trajectory: 50 poses, 1 s apart, along a sine.
@@ -204,6 +204,25 @@ fn time_within_is_time_weighted() {
     assert_eq!(fraction_of_time_within(&[5.0], &[0.1], 0.25), Ok(1.0));
     assert!(matches!(fraction_of_time_within(&t, &e[..3], 0.25), Err(MetricsError::LengthMismatch { .. })));
     assert!(matches!(fraction_of_time_within(&t, &e, 0.0), Err(MetricsError::InvalidParameter { .. })));
+}
+
+#[test]
+fn longest_excursion_is_the_longest_stretch_beyond() {
+    // Weights 0.5, 1, 1.5, 1.5, 1, 1, 0.5 at t = 0, 1, 2, 4, 5, 6, 7 (module docs).
+    let t = [0.0, 1.0, 2.0, 4.0, 5.0, 6.0, 7.0];
+    let e = [2.0, 0.5, 1.5, 3.0, 0.2, 1.1, 1.2];
+    // Stretches beyond 1 m: {0} = 0.5 s, {2, 4} = 1.5 + 1.5 s, {6, 7} = 1 + 0.5 s.
+    assert_close(longest_time_beyond(&t, &e, 1.0).unwrap(), 3.0, 1e-15);
+    assert_close(longest_time_beyond(&t, &e, 2.5).unwrap(), 1.5, 1e-15);
+    assert_eq!(longest_time_beyond(&t, &e, 5.0), Ok(0.0));
+    // Pairs count in time order, whatever their order in the slices; NaN counts as beyond.
+    assert_close(longest_time_beyond(&[2.0, 0.0, 1.0], &[3.0, 0.1, 3.0], 1.0).unwrap(), 1.5, 1e-15);
+    assert_close(longest_time_beyond(&[0.0, 1.0, 2.0], &[0.1, f64::NAN, 0.1], 1.0).unwrap(), 1.0, 1e-15);
+    // The stretches and the time within partition the span.
+    let beyond: f64 = 0.5 + 3.0 + 1.5;
+    assert_close(fraction_of_time_within(&t, &e, 1.0).unwrap(), 1.0 - beyond / 7.0, 1e-15);
+    assert!(matches!(longest_time_beyond(&t, &e[..2], 1.0), Err(MetricsError::LengthMismatch { .. })));
+    assert!(matches!(longest_time_beyond(&t, &e, f64::NAN), Err(MetricsError::InvalidParameter { .. })));
 }
 
 #[test]
