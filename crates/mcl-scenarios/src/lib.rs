@@ -8,6 +8,8 @@
 //! - [`map_world`]: what every map scenario shares: the world of one run (true poses, odometry, readings),
 //!   simulated once and replayed by every filter, and the filter run scored against the truth.
 //! - [`range`]: a laser or sonar robot in a map, with a learned dual sampler (§5) trained and cached.
+//! - [`odometry_noise`]: odometry simulated along a known trajectory (a corrected log replayed with wheel-odometry
+//!   errors of a known law).
 //! - [`ceiling`]: a robot under a ceiling mosaic seeing the brightness of the centre of an upward camera image
 //!   (§2.7, §6.3), with an injected odometry jump.
 //!
@@ -30,6 +32,7 @@ pub mod ceiling;
 pub mod error;
 pub mod landmark;
 pub mod map_world;
+pub mod odometry_noise;
 pub mod range;
 pub mod robot;
 pub mod route_plan;
