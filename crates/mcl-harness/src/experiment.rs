@@ -276,6 +276,18 @@ impl Csv {
     pub fn write(&self, path: &Path) -> Result<()> {
         atomic_write(path, self.text.as_bytes()).with_context(|| format!("writing {}", path.display()))
     }
+
+    /// The table as a markdown table (for `summary.md`): the header, the separator line, one line per row.
+    pub fn markdown(&self) -> String {
+        let mut out = String::new();
+        for (i, line) in self.text.lines().enumerate() {
+            let _ = writeln!(out, "| {} |", line.split(',').collect::<Vec<_>>().join(" | "));
+            if i == 0 {
+                let _ = writeln!(out, "|{}", "---|".repeat(line.split(',').count()));
+            }
+        }
+        out
+    }
 }
 
 /// One line of the acceptance checks in `summary.md`.
@@ -291,4 +303,17 @@ pub struct Check {
 /// Formats a float with `digits` decimals, `nan` for NaN.
 pub fn fmt(v: f64, digits: usize) -> String {
     if v.is_nan() { "nan".to_string() } else { format!("{v:.digits$}") }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_csv_table_reads_as_markdown() {
+        let mut t = Csv::new(&["dataset", "ate_m"]);
+        t.row(&["csail".into(), fmt(0.1234, 3)]);
+        t.row(&["intel".into(), fmt(f64::NAN, 3)]);
+        assert_eq!(t.markdown(), "| dataset | ate_m |\n|---|---|\n| csail | 0.123 |\n| intel | nan |\n");
+    }
 }
