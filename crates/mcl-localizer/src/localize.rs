@@ -18,7 +18,8 @@ use crate::error::{Error, Result};
 use crate::laser::{LaserModel, ScanConversion, laser_model};
 use crate::params::{EstimateKind, LocalizationParams, ParamsError};
 use mcl_filter::{
-    DualSampler, Estimate, Estimator, FilterConfig, ParticleFilter, ParticleSet, StepContext, StepReport, seeded,
+    DualSampler, Estimate, Estimator, FilterConfig, ParticleFilter, ParticleSet, Recovery, StepContext, StepReport,
+    seeded,
 };
 use mcl_geometry::PoseBox;
 use mcl_geometry::{OccupancyGrid, Pose2};
@@ -132,12 +133,28 @@ pub struct RunOutput {
     pub n_dual_unavailable: usize,
     /// Updates in which no particle had a finite weight.
     pub n_degenerate: usize,
+    /// Updates after which one dual sample carried more than half of the normalised weight
+    /// ([`largest_dual_weight`]).
+    pub n_dual_dominated: usize,
+    /// The smallest effective sample size of the posterior after an update (`None` before the first update).
+    pub min_ess: Option<f64>,
     /// The injected odometry errors.
     pub injected: Vec<InjectedError>,
     /// Wall-clock seconds of the replay.
     pub seconds: f64,
     /// Wall-clock seconds inside filter updates.
     pub filter_seconds: f64,
+}
+
+/// The largest normalised weight of a dual sample in `set` after the step that reported `report`: the filter keeps
+/// the dual samples of a step in the last `n_dual` slots of its set (`mcl_filter::filter`, step 4). `None` without
+/// dual samples, or when the step replaced samples afterwards (sensor resetting, re-initialisation).
+pub fn largest_dual_weight(set: &ParticleSet, report: &StepReport) -> Option<f64> {
+    let n = set.len();
+    if report.n_dual == 0 || report.n_dual > n || !matches!(report.recovery, Recovery::None | Recovery::KeptPrior) {
+        return None;
+    }
+    set.log_weights()[n - report.n_dual..].iter().map(|w| w.exp()).reduce(f64::max)
 }
 
 /// The models of a localisation run on one map, validated from a parameter set.
@@ -291,6 +308,9 @@ impl Localizer {
                 out.n_updates += 1;
                 out.n_dual_unavailable += usize::from(report.dual_unavailable);
                 out.n_degenerate += usize::from(report.degenerate);
+                out.n_dual_dominated +=
+                    usize::from(largest_dual_weight(filter.particles(), &report).is_some_and(|w| w > 0.5));
+                out.min_ess = Some(out.min_ess.map_or(report.ess, |m| m.min(report.ess)));
                 let est: Estimate = estimator
                     .estimate(filter.particles())
                     .ok_or_else(|| Error::Run(format!("the filter has no particles after scan {}", step.scan_idx)))?;
