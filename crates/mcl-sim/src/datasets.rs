@@ -117,7 +117,7 @@ fn gunzip(bytes: &[u8]) -> std::io::Result<Vec<u8>> {
 }
 
 /// `rel` in `data`, or `rel.gz` when only the compressed file is there.
-fn find(data: &Path, rel: &str) -> PathBuf {
+pub fn find(data: &Path, rel: &str) -> PathBuf {
     let plain = data.join(rel);
     let gz = data.join(format!("{rel}.gz"));
     if !plain.exists() && gz.exists() { gz } else { plain }

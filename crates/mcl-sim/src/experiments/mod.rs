@@ -9,6 +9,7 @@ pub mod grid_vs_mcl;
 pub mod kidnap;
 pub mod labels;
 pub mod noise_sweep;
+pub mod noisy_odometry;
 pub mod real_data;
 pub mod real_global;
 pub mod real_kidnap;
@@ -46,6 +47,9 @@ pub enum ExperimentName {
     RealGlobal,
     /// Fig. 18 on real data: time more than 2 m off with injected odometry errors, CSAIL and Intel.
     RealKidnap,
+    /// Tracking and kidnapping on the corrected logs (CSAIL, Intel, Freiburg 101, dense CSAIL) with simulated
+    /// wheel odometry of a known error law, scored against the corrected poses.
+    NoisyOdometry,
     /// Every experiment in turn.
     All,
 }
@@ -65,6 +69,7 @@ impl ExperimentName {
             ExperimentName::RealTracking => "real-tracking",
             ExperimentName::RealGlobal => "real-global",
             ExperimentName::RealKidnap => "real-kidnap",
+            ExperimentName::NoisyOdometry => "noisy-odometry",
             ExperimentName::All => "all",
         }
     }
@@ -90,6 +95,7 @@ pub fn run_named(name: ExperimentName, args: &ExperimentArgs) -> Result<()> {
         ExperimentName::RealTracking => run::<real_tracking::RealTracking>(args),
         ExperimentName::RealGlobal => run::<real_global::RealGlobal>(args),
         ExperimentName::RealKidnap => run::<real_kidnap::RealKidnap>(args),
+        ExperimentName::NoisyOdometry => run::<noisy_odometry::NoisyOdometry>(args),
         ExperimentName::All => {
             if args.out.is_some() {
                 bail!(
