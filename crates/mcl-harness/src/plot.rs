@@ -63,6 +63,21 @@ pub fn bars_note(runs: usize) -> String {
     format!("bars: 95% confidence intervals of the mean (Student's t), n = {runs} runs per point")
 }
 
+/// A long series made readable: the largest `y` in each window `[k·width, (k + 1)·width)` of `x`, drawn at the
+/// window's centre, for points in increasing `x`; no bars. On a logarithmic axis pass `floor` > 0 (values below it
+/// are drawn at it).
+pub fn window_maxima(points: &[(f64, f64)], width: f64, floor: f64) -> Vec<(f64, f64, f64)> {
+    let mut out: Vec<(f64, f64, f64)> = Vec::new();
+    for &(x, y) in points {
+        let centre = ((x / width).floor() + 0.5) * width;
+        match out.last_mut() {
+            Some(last) if last.0 == centre => last.1 = last.1.max(y),
+            _ => out.push((centre, y.max(floor), 0.0)),
+        }
+    }
+    out
+}
+
 /// The lower end of a confidence bar: clipped at zero for a non-negative value (errors, times and counts cannot
 /// be negative), at 5% of the value on a logarithmic axis.
 fn bar_low(y: f64, ci: f64, log_y: bool) -> f64 {
@@ -260,6 +275,15 @@ impl LineChart {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn window_maxima_keep_the_largest_value_of_each_window() {
+        let points = [(0.0, 1.0), (1.0, 3.0), (4.9, 2.0), (5.0, 0.5), (12.0, 0.0), (13.0, 7.0)];
+        let w = window_maxima(&points, 5.0, 0.1);
+        assert_eq!(w, vec![(2.5, 3.0, 0.0), (7.5, 0.5, 0.0), (12.5, 7.0, 0.0)]);
+        assert_eq!(window_maxima(&[(1.0, 0.0)], 2.0, 0.1), vec![(1.0, 0.1, 0.0)]);
+        assert!(window_maxima(&[], 1.0, 0.0).is_empty());
+    }
 
     #[test]
     fn charts_render_to_png_and_svg() {

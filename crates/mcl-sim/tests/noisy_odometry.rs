@@ -29,7 +29,7 @@ fn the_dense_csail_log_passes_through_the_corrected_keyframes() {
     let first = join.rows[0].raw_index.unwrap();
     assert_eq!((first, join.rows.last().unwrap().raw_index), (61, Some(1916)));
     assert_eq!(dense.truth.len(), 1916 - 61 + 1);
-    assert!(dense.dense && dense.map == "csail");
+    assert_eq!(dense.map, "csail");
     // At each keyframe: the join file's corrected pose, the raw scan's time, and the corrected log's scan (the same
     // ranges, which is how the join file matched them).
     let corrected: Vec<_> = mapped.scans().collect();

@@ -16,7 +16,7 @@ use anyhow::{Context, Result, anyhow, bail, ensure};
 use mcl_filter::{Algorithm, seeded_for};
 use mcl_geometry::{OccupancyGrid, Pose2};
 use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
-use mcl_harness::plot::{LineChart, Series};
+use mcl_harness::plot::{LineChart, Series, window_maxima};
 use mcl_harness::runner::{Point, Results, point_hash};
 use mcl_harness::stats::{Summary, summarize};
 use mcl_localizer::dual::{DualTraining, RealDual};
@@ -49,8 +49,6 @@ pub struct Corrected {
     pub times: Vec<f64>,
     /// The name of the map (the corrected log it is built from).
     pub map: String,
-    /// Whether the filter updates at every scan.
-    pub dense: bool,
 }
 
 const JOIN: &str = "mit_csail/mit-csail-406scans-raw-vs-corrected.txt";
@@ -69,9 +67,7 @@ pub fn load_corrected(name: &str, data: &Path, quick: bool) -> Result<(Corrected
     } else {
         mapped.with_scan_odometry(&mapped.scans().map(|s| s.odom_pose).collect::<Vec<_>>())
     };
-    if quick {
-        log.events.truncate(QUICK_SCANS);
-    }
+    log.events.truncate(if quick { QUICK_SCANS } else { usize::MAX });
     let truth: Vec<Pose2> = log.scans().map(|s| s.odom_pose).collect();
     let mut times: Vec<f64> = log.scans().map(|s| s.timestamp).collect();
     if name == "csail" {
@@ -82,7 +78,7 @@ pub fn load_corrected(name: &str, data: &Path, quick: bool) -> Result<(Corrected
             times[k] = row.ok_or_else(|| anyhow!("CSAIL scan {k}: not the join file's row {k}"))?.timestamp;
         }
     }
-    Ok((Corrected { log, truth, times, map: map.into(), dense: name == "csail-dense" }, mapped))
+    Ok((Corrected { log, truth, times, map: map.into() }, mapped))
 }
 
 /// The random stream `what` (`noise`, `errors`) of run `r` on `dataset`: the same for every algorithm.
@@ -241,7 +237,8 @@ impl Experiment for NoisyOdometry {
         let odometry = noisy_odometry(c, &self.config.noise, self.config.seed, &p.dataset, r)?;
         let log = c.log.with_scan_odometry(&odometry);
         let mut params = experiment_params(p.algorithm, p.particles, self.config.training_scans);
-        if c.dense {
+        if p.dataset == "csail-dense" {
+            // An update at every scan.
             (params.update_min_d, params.update_min_a) = (0.0, 0.0);
         }
         let errors = point.kidnap.then(|| OdometryErrors {
@@ -393,21 +390,24 @@ impl NoisyOdometry {
             .filter_map(|(p, runs)| {
                 Some(Series {
                     name: format!("{}, m = {}", algorithm_label(p.real.algorithm), p.real.particles),
-                    points: runs.first()?.errors.iter().map(|&(t, e)| (t, e, 0.0)).collect(),
+                    points: window_maxima(&runs.first()?.errors, 5.0, 1e-3),
                     thick: p.real.algorithm == Algorithm::Mixture,
                     dashed: p.real.algorithm == Algorithm::Mixture2,
                 })
             })
             .collect();
         LineChart {
-            title: format!("Tracking on {dataset} with simulated wheel odometry (run 0): position error"),
+            title: format!("Tracking on {dataset} with simulated wheel odometry (run 0): largest error per 5 s"),
             x_label: "time since the first scan [s]".into(),
             y_label: "distance to the corrected pose [m]".into(),
             series,
             log_x: false,
-            log_y: false,
+            log_y: true,
             marker_x: None,
-            note: format!("run 0 of n = {} per curve, the same noisy odometry for every curve; no bars", self.runs),
+            note: format!(
+                "run 0 of n = {}, the same odometry for every curve; the largest error in each 5 s; no bars",
+                self.runs
+            ),
         }
     }
 
