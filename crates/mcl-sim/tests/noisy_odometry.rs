@@ -118,9 +118,10 @@ fn the_quick_run_tracks_and_reproduces_on_one_and_two_threads() {
     let kidnap = table(&one.join("noisy-odometry-kidnap.csv"));
     // 4 datasets × 5 algorithms in each stage, 2 runs each.
     assert_eq!((track.len(), kidnap.len()), (21, 21));
-    // Tracking from the true start on a map built from the same corrected scans: MCL's error stays below the
-    // likelihood field's σ_hit = 0.2 m (the odometry between two updates, at most 0.25 m of travel, errs by
-    // about 5% + 2 cm ≈ 3.5 cm per axis; the map's cells are 5 cm), and it is never 1 m off.
+    // Tracking from the true start on a map built from the same corrected scans (5 cm cells), with an update at
+    // (nearly) every scan: MCL's RMS error stays below the likelihood field's σ_hit = 0.2 m, the spread the sensor
+    // model allows each beam's end point (a filter that loses track is off by metres, not decimetres), and it is
+    // never 1 m off.
     for ds in ["csail", "csail-dense", "freiburg-101", "intel"] {
         let ate = value(&track, ds, "mcl", "median_ate_m");
         assert!(ate > 0.0 && ate < 0.2, "{ds}: MCL's median ATE {ate} m");
