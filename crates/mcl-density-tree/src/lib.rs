@@ -10,7 +10,10 @@
 //!   samples by `p(o | x) / q̄(x)`. Two variants share the [`PoseSampler`] trait: a fixed [`FeatureGrid`] with a mass
 //!   tree per cell ([`LearnedSampler`]), and nearest-neighbour pools in standardised feature space
 //!   ([`PoolSampler`]). The crate knows no sensor: features are plain `&[f64]`.
-//!
+//! * **Nearest-neighbour box mixtures** ([`neighbour`]): the same estimate with kernels instead of trees: a query
+//!   is answered by small boxes around the poses of the training tuples whose rank-normalised features are
+//!   nearest (each feature's contribution capped, so that one feature far off does not decide), restricted to the
+//!   free space; its density is exact and costs a look-up in a spatial index ([`NeighbourSampler`]).
 //! * **Persistence** ([`persist`]): samplers are saved with [postcard](https://docs.rs/postcard) (not bincode,
 //!   whose 3.0.0 release is a non-compiling tombstone and which RUSTSEC-2025-0141 marks unmaintained) under a header
 //!   with the map's and the sensor's fingerprints, so a stale file is refused.
@@ -72,6 +75,8 @@ pub mod learned;
 #[cfg(feature = "learned")]
 pub mod mass_tree;
 #[cfg(feature = "learned")]
+pub mod neighbour;
+#[cfg(feature = "learned")]
 pub mod persist;
 #[cfg(feature = "learned")]
 pub mod pool;
@@ -92,6 +97,10 @@ pub use learned::{
 pub use mass_tree::{ConfigError, DirichletPrior, MassLeaf, MassTreeConfig, PriorSpread, SplitRule};
 /// The box of poses every tree and sampler is defined over, re-exported from `mcl-geometry`.
 pub use mcl_geometry::PoseBox;
+#[cfg(feature = "learned")]
+pub use neighbour::{
+    NeighbourBox, NeighbourQuery, NeighbourSampler, NeighbourSamplerBuilder, NeighbourSamplerConfig, NeighbourScale,
+};
 #[cfg(feature = "learned")]
 pub use persist::{FingerprintKind, Fingerprints, PersistError, SamplerFile, load, load_from_path, load_sampler, save};
 #[cfg(feature = "learned")]

@@ -9,7 +9,7 @@
 //! | 8..12 | format version, `u32` little-endian |
 //! | 12..20 | map fingerprint, `u64` LE (for example `mcl_geometry::OccupancyGrid::fingerprint()`) |
 //! | 20..28 | sensor/feature fingerprint, `u64` LE (whatever identifies the sensor model and feature map) |
-//! | 28 | sampler kind: 1 = [`LearnedSampler`], 2 = [`crate::pool::PoolSampler`] |
+//! | 28 | sampler kind: 1 = [`LearnedSampler`], 2 = [`crate::pool::PoolSampler`], 3 = [`crate::neighbour::NeighbourSampler`] |
 //! | 29..37 | payload length in bytes, `u64` LE |
 //! | 37..45 | FNV-1a 64 checksum of the payload, `u64` LE |
 //! | 45.. | payload: the sampler encoded with postcard |
