@@ -6,11 +6,16 @@
 //!
 //! Each feature is *rank-normalised* by its training distribution: `u_a = F_a(f_a)` with `F_a` the empirical
 //! distribution function of feature `a` over the training set (a table of [`NeighbourSamplerConfig::rank_knots`]
-//! quantiles, interpolated linearly between knots; a value shared by several knots gets their mean rank). Distances
-//! are then `d(f, g)² = Σ_a min(λ_a (u_a(f) − u_a(g))², c²)` with the weights λ of
-//! [`NeighbourSamplerConfig::feature_weights`] and the cap `c` of [`NeighbourSamplerConfig::feature_cap`], so that
-//! features with heavy tails or point masses (a median range clipped at the sensor's range) count by rank, not by
-//! metres, and one feature far off (a sector looking through an open door) cannot push a neighbour away.
+//! quantiles, interpolated linearly between knots; a value shared by several knots gets their mean rank), and
+//! stored in 255 steps, `U_a = round(255 u_a)`. Distances are then
+//!
+//! ```text
+//! D(f, g) = Σ_a min(|U_a(f) − U_a(g)|, C)²,     C = round(255 c) (at least 1)
+//! ```
+//!
+//! with the cap `c` of [`NeighbourSamplerConfig::feature_cap`], in exact integer arithmetic, so that features with
+//! heavy tails or point masses (a median range clipped at the sensor's range) count by rank, not by metres, and one
+//! feature far off (a sector looking through an open door) cannot push a neighbour away.
 //!
 //! For a query `f`, the training tuples are ranked by distance (ties by training order) and every scale `s` of
 //! [`NeighbourSamplerConfig::scales`] spreads its share `σ_s` over its `k_s` nearest tuples: tuple `i` gets the
@@ -36,8 +41,8 @@
 //! # Cost
 //!
 //! * Building: rank tables (one sort per feature), O(n d log n).
-//! * Preparing a query: the k nearest neighbours by one pass over the training ranks, eight tuples at a time (a
-//!   kd-tree cannot prune with capped distances in a dozen dimensions: a bound on one coordinate is at most `c²`,
+//! * Preparing a query: the k nearest neighbours by one pass over the training ranks, sixteen tuples at a time (a
+//!   kd-tree cannot prune with capped distances in a dozen dimensions: a bound on one coordinate is at most `C²`,
 //!   below the typical k-th distance), then the free area of each box (one pass over the map cells it covers) and
 //!   a spatial index of the boxes: the keys of the `2h × 2h` index squares each box touches (at most four),
 //!   sorted.
@@ -84,12 +89,10 @@ pub struct NeighbourSamplerConfig {
     pub feature_dim: usize,
     /// The scales of the mixture (at least one, shares summing to one within 1e-9).
     pub scales: Vec<NeighbourScale>,
-    /// λ: weight of each rank-normalised feature in the distance (empty: all 1), finite and ≥ 0, not all 0.
-    pub feature_weights: Vec<f64>,
     /// Quantiles kept per feature for the rank normalisation (≥ 2; the table has `rank_knots + 1` values).
     pub rank_knots: u32,
-    /// `c`: each feature adds at most `c²` to the squared distance (`+∞`: plain weighted Euclidean distance), so
-    /// one feature far off does not push a neighbour away. Positive.
+    /// `c`: the largest rank difference one feature contributes to the distance (module documentation), in rank
+    /// units; positive, and 1 or more (`+∞`) for the plain Euclidean distance of the ranks.
     pub feature_cap: f64,
 }
 
@@ -100,7 +103,6 @@ impl NeighbourSamplerConfig {
         Self {
             feature_dim,
             scales: vec![NeighbourScale { neighbours, share: 1.0, half_width: 0.25, half_heading: 10f64.to_radians() }],
-            feature_weights: Vec::new(),
             rank_knots: 4096,
             feature_cap: f64::INFINITY,
         }
@@ -135,17 +137,6 @@ impl NeighbourSamplerConfig {
         if (total - 1.0).abs() > 1e-9 {
             return bad("scales.share", total, "shares summing to 1");
         }
-        if !self.feature_weights.is_empty() {
-            if self.feature_weights.len() != self.feature_dim {
-                return bad("feature_weights", self.feature_weights.len() as f64, "empty or one weight per feature");
-            }
-            if let Some(&w) = self.feature_weights.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
-                return bad("feature_weights", w, ">= 0 and finite");
-            }
-            if self.feature_weights.iter().all(|&w| w == 0.0) {
-                return bad("feature_weights", 0.0, "not all zero");
-            }
-        }
         if self.feature_cap.is_nan() || self.feature_cap <= 0.0 {
             return bad("feature_cap", self.feature_cap, "> 0");
         }
@@ -160,8 +151,9 @@ impl NeighbourSamplerConfig {
         self.scales.iter().map(|s| s.neighbours).max().unwrap_or(0)
     }
 
-    fn weights(&self) -> Vec<f64> {
-        if self.feature_weights.is_empty() { vec![1.0; self.feature_dim] } else { self.feature_weights.clone() }
+    /// `C`: the cap in rank steps.
+    fn cap_steps(&self) -> u8 {
+        (self.feature_cap * 255.0).round().clamp(1.0, 255.0) as u8
     }
 }
 
@@ -276,8 +268,7 @@ impl NeighbourSamplerBuilder {
         let blocks = block_layout(&ranks, n, d);
         let poses = self.poses.concat();
         let weights = if uniform { Vec::new() } else { self.weights };
-        let lambda = self.config.weights();
-        let cap2 = self.config.feature_cap.powi(2);
+        let cap = self.config.cap_steps();
         Ok(NeighbourSampler {
             config: self.config,
             support: self.support,
@@ -286,15 +277,15 @@ impl NeighbourSamplerBuilder {
             poses,
             weights,
             input: self.counts,
-            lambda,
-            cap2,
+            cap,
             codec: self.codec,
         })
     }
 }
 
-/// Tuples per block of the rank array: the distance scan handles one block of tuples per step.
-const LANES: usize = 8;
+/// Tuples per block of the rank array: the distance scan handles one block of tuples per step (16 bytes, one
+/// vector register of most machines).
+const LANES: usize = 16;
 
 /// Row-major ranks (`n × d`) in blocks of [`LANES`] tuples, feature-major inside a block: the rank of feature `a`
 /// of tuple `b · LANES + l` is at `(b · d + a) · LANES + l`. The last block is padded with zeros.
@@ -346,8 +337,6 @@ fn to_u8(u: f64) -> u8 {
     (u.clamp(0.0, 1.0) * 255.0).round() as u8
 }
 
-const RANK_SCALE: f64 = 1.0 / 255.0;
-
 /// A learned dual sampler of nearest-neighbour boxes; see the module documentation.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct NeighbourSampler {
@@ -363,9 +352,7 @@ pub struct NeighbourSampler {
     weights: Vec<f32>,
     input: InputCounts,
     #[serde(skip)]
-    lambda: Vec<f64>,
-    #[serde(skip)]
-    cap2: f64,
+    cap: u8,
     #[serde(skip)]
     codec: PoseCodec,
 }
@@ -422,8 +409,7 @@ impl TryFrom<NeighbourSamplerData> for NeighbourSampler {
         }) {
             return Err(corrupt("a training pose lies outside the free space"));
         }
-        let lambda = d.config.weights();
-        let cap2 = d.config.feature_cap.powi(2);
+        let cap = d.config.cap_steps();
         Ok(NeighbourSampler {
             config: d.config,
             support: d.support,
@@ -432,8 +418,7 @@ impl TryFrom<NeighbourSamplerData> for NeighbourSampler {
             poses: d.poses,
             weights: d.weights,
             input: d.input,
-            lambda,
-            cap2,
+            cap,
             codec,
         })
     }
@@ -483,7 +468,7 @@ pub struct NeighbourQuery {
     index: Vec<(u64, u32)>,
     index_origin: [f64; 2],
     index_cell: f64,
-    /// Distance (weighted rank units) to the farthest neighbour used.
+    /// Distance (rank units) to the farthest neighbour used.
     radius: f64,
 }
 
@@ -493,7 +478,7 @@ impl NeighbourQuery {
         &self.boxes
     }
 
-    /// Distance, in weighted rank units, from the query to the farthest neighbour used.
+    /// Distance, in rank units (`√D / 255`), from the query to the farthest neighbour used.
     pub fn radius(&self) -> f64 {
         self.radius
     }
@@ -511,29 +496,66 @@ impl NeighbourQuery {
     }
 }
 
-/// A candidate neighbour: squared distance, then training index (so ties resolve the same way every time).
-#[derive(Clone, Copy, Debug)]
+/// A candidate neighbour: distance `D`, then training index (so ties resolve the same way every time).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 struct Cand {
-    dist: f64,
+    dist: u32,
     pos: u32,
 }
-impl PartialEq for Cand {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o).is_eq()
+
+/// `acc[l] += min(|q − lanes[l]|, cap)²` for the sixteen lanes of one feature, in two passes (bytes, then sums)
+/// that map onto vector instructions.
+#[inline(always)]
+fn add_capped_squares<A: Accumulator>(acc: &mut [A; LANES], lanes: &[u8; LANES], q: u8, cap: u8) {
+    let mut t = [0u8; LANES];
+    for l in 0..LANES {
+        t[l] = (q.max(lanes[l]) - q.min(lanes[l])).min(cap);
     }
-}
-impl Eq for Cand {}
-impl PartialOrd for Cand {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Cand {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        self.dist.total_cmp(&o.dist).then(self.pos.cmp(&o.pos))
+    for l in 0..LANES {
+        acc[l] = acc[l].add_square(A::from_u8(t[l]));
     }
 }
 
+/// The per-lane sum of the distance scan: `u16` when it cannot overflow (twice the lanes per instruction), else
+/// `u32`.
+trait Accumulator: Copy {
+    const ZERO: Self;
+    fn from_u8(v: u8) -> Self;
+    fn add_square(self, t: Self) -> Self;
+    fn to_u32(self) -> u32;
+}
+
+impl Accumulator for u16 {
+    const ZERO: Self = 0;
+    #[inline]
+    fn from_u8(v: u8) -> Self {
+        u16::from(v)
+    }
+    #[inline]
+    fn add_square(self, t: Self) -> Self {
+        self.wrapping_add(t.wrapping_mul(t))
+    }
+    #[inline]
+    fn to_u32(self) -> u32 {
+        u32::from(self)
+    }
+}
+
+impl Accumulator for u32 {
+    const ZERO: Self = 0;
+    #[inline]
+    fn from_u8(v: u8) -> Self {
+        u32::from(v)
+    }
+    #[inline]
+    fn add_square(self, t: Self) -> Self {
+        self.wrapping_add(t.wrapping_mul(t))
+    }
+    #[inline]
+    fn to_u32(self) -> u32 {
+        self
+    }
+}
 /// Misses of the rejection draw before a box is sampled over its free cells.
 const REJECTION_TRIES: usize = 16;
 
@@ -584,54 +606,54 @@ impl NeighbourSampler {
         Ok((0..d).map(|a| self.table.rank(a, features[a])).collect())
     }
 
-    /// The distance of tuple `i` from rank vector `q` (module documentation), in `f32` as the scan computes it.
+    /// `D` of tuple `i` from the quantised query `q` (module documentation), computed alone.
     #[cfg(test)]
-    fn distance(&self, q: &[f64], i: usize) -> f64 {
+    fn distance(&self, q: &[u8], i: usize) -> u32 {
         let d = self.config.feature_dim;
-        let (qs, lam, cap2) = self.scan_constants(q);
         let (b, l) = (i / LANES, i % LANES);
-        let mut s = 0.0f32;
-        for a in 0..d {
-            let t = qs[a] - f32::from(self.ranks[(b * d + a) * LANES + l]);
-            let v = lam[a] * t * t;
-            s += if v < cap2 { v } else { cap2 };
-        }
-        f64::from(s)
-    }
-
-    /// The query and weights in the scan's units (ranks × 255) and the squared cap.
-    fn scan_constants(&self, q: &[f64]) -> (Vec<f32>, Vec<f32>, f32) {
-        let qs = q.iter().map(|&u| (u * 255.0) as f32).collect();
-        let lam = self.lambda.iter().map(|&l| (l * RANK_SCALE * RANK_SCALE) as f32).collect();
-        (qs, lam, self.cap2.min(f64::from(f32::MAX)) as f32)
+        (0..d)
+            .map(|a| {
+                let t = u32::from(q[a].abs_diff(self.ranks[(b * d + a) * LANES + l]).min(self.cap));
+                t * t
+            })
+            .sum()
     }
 
     /// The `k` training tuples nearest to rank vector `q`, nearest first (ties: earlier tuple first). One pass over
-    /// all tuples, a block of [`LANES`] at a time; a tuple enters the running selection only when it beats its
-    /// current worst member.
+    /// all tuples, a block of [`LANES`] at a time in integer arithmetic (16-bit sums when `d C²` fits them); a tuple
+    /// enters the running selection only when it beats the selection's worst member.
     fn nearest(&self, q: &[f64], k: usize) -> Vec<Cand> {
+        let qb: Vec<u8> = q.iter().map(|&u| to_u8(u)).collect();
+        let cap = u32::from(self.cap);
+        if self.config.feature_dim as u32 * cap * cap <= u32::from(u16::MAX) {
+            self.scan::<u16>(&qb, k)
+        } else {
+            self.scan::<u32>(&qb, k)
+        }
+    }
+
+    fn scan<A: Accumulator>(&self, q: &[u8], k: usize) -> Vec<Cand> {
         let d = self.config.feature_dim;
         let n = self.len();
-        let (qs, lam, cap2) = self.scan_constants(q);
+        let cap = self.cap;
         let mut heap: BinaryHeap<Cand> = BinaryHeap::with_capacity(k + 1);
-        let mut worst = f32::INFINITY;
+        let mut worst = u32::MAX;
         for (b, block) in self.ranks.chunks_exact(d * LANES).enumerate() {
-            let mut acc = [0.0f32; LANES];
-            for (a, lanes) in block.chunks_exact(LANES).enumerate() {
-                let (qa, la) = (qs[a], lam[a]);
-                for (s, &r) in acc.iter_mut().zip(lanes) {
-                    let t = qa - f32::from(r);
-                    let v = la * t * t;
-                    // A select rather than `f32::min` (whose NaN rule blocks vector min); no value here is NaN.
-                    *s += if v < cap2 { v } else { cap2 };
-                }
+            let mut acc = [A::ZERO; LANES];
+            for (lanes, &qa) in block.chunks_exact(LANES).zip(q) {
+                let lanes: &[u8; LANES] = lanes.try_into().unwrap_or(&[0; LANES]);
+                add_capped_squares(&mut acc, lanes, qa, cap);
+                // Keeps the compiler from vectorising across features (gathering bytes 16 apart) instead of across
+                // the lanes of one feature; it emits no instruction.
+                std::hint::black_box(());
             }
-            for (l, &dist) in acc.iter().enumerate() {
+            for (l, s) in acc.iter().enumerate() {
+                let dist = s.to_u32();
                 let i = b * LANES + l;
                 if dist > worst || i >= n {
                     continue;
                 }
-                let c = Cand { dist: f64::from(dist), pos: i as u32 };
+                let c = Cand { dist, pos: i as u32 };
                 if heap.len() < k {
                     heap.push(c);
                 } else if heap.peek().is_some_and(|w| c < *w) {
@@ -639,17 +661,51 @@ impl NeighbourSampler {
                     heap.push(c);
                 }
                 if heap.len() == k {
-                    worst = heap.peek().map_or(f32::INFINITY, |w| w.dist as f32);
+                    worst = heap.peek().map_or(u32::MAX, |w| w.dist);
                 }
             }
         }
         heap.into_sorted_vec()
     }
 
-    /// The free area of the square `[cx − h, cx + h] × [cy − h, cy + h]`: the sum of its overlaps with free cells.
+    /// The free area of the square `[cx − h, cx + h] × [cy − h, cy + h]`: the sum of its overlaps with free cells,
+    /// row by row (the first and last columns with their partial widths, the cells between counted by popcount).
     fn free_area(&self, cx: f64, cy: f64, h: f64) -> f64 {
+        let r = self.support.resolution();
+        let [ox, oy] = self.support.origin();
+        let (w, hgt) = self.support.size();
+        let (x0, x1, y0, y1) = (cx - h, cx + h, cy - h, cy + h);
+        let i0 = ((x0 - ox) / r).floor().max(0.0);
+        let i1 = ((x1 - ox) / r).floor().min(f64::from(w) - 1.0);
+        let j0 = ((y0 - oy) / r).floor().max(0.0);
+        let j1 = ((y1 - oy) / r).floor().min(f64::from(hgt) - 1.0);
+        if !(i0 <= i1 && j0 <= j1) {
+            return 0.0;
+        }
+        let (i0, i1, j0, j1) = (i0 as u32, i1 as u32, j0 as u32, j1 as u32);
+        let overlap = |lo: f64, hi: f64, cell: u32, origin: f64| {
+            let c0 = origin + f64::from(cell) * r;
+            (hi.min(c0 + r) - lo.max(c0)).max(0.0)
+        };
+        let (first, last) = (overlap(x0, x1, i0, ox), overlap(x0, x1, i1, ox));
         let mut area = 0.0;
-        self.for_free_overlaps(cx, cy, h, |_, _, a| area += a);
+        for j in j0..=j1 {
+            let yov = overlap(y0, y1, j, oy);
+            if yov <= 0.0 {
+                continue;
+            }
+            let mut row = 0.0;
+            if self.support.is_free(i0, j) {
+                row += first;
+            }
+            if i1 > i0 {
+                if self.support.is_free(i1, j) {
+                    row += last;
+                }
+                row += f64::from(self.support.free_cells_in_row(j, i0 + 1..i1)) * r;
+            }
+            area += row * yov;
+        }
         area
     }
 
@@ -678,7 +734,7 @@ impl NeighbourSampler {
                 let cx0 = ox + f64::from(i) * r;
                 let xa = x0.max(cx0);
                 let xb = x1.min(cx0 + r);
-                if xb <= xa || !self.support.contains(cx0 + 0.5 * r, cy0 + 0.5 * r) {
+                if xb <= xa || !self.support.is_free(i, j) {
                     continue;
                 }
                 f([xa, xb], [ya, yb], (xb - xa) * (yb - ya));
@@ -698,7 +754,7 @@ impl NeighbourSampler {
         let n = self.len();
         let kmax = (self.config.max_neighbours() as usize).min(n);
         let found = self.nearest(q, kmax);
-        let radius = found.last().map_or(0.0, |c| c.dist.sqrt());
+        let radius = found.last().map_or(0.0, |c| f64::from(c.dist).sqrt() / 255.0);
         // Scales with the same box shape share boxes: weight of rank r = Σ_s σ_s / k_s over the scales reaching r.
         let mut shapes: Vec<(f64, f64)> = Vec::new();
         for s in &self.config.scales {
@@ -953,7 +1009,7 @@ mod tests {
     #[test]
     fn nearest_neighbours_match_brute_force() {
         let mut cfg = NeighbourSamplerConfig::new(3, 37);
-        cfg.feature_weights = vec![1.0, 0.5, 2.0];
+        cfg.feature_cap = 0.2;
         let mut b = NeighbourSamplerBuilder::new(cfg, open_space()).unwrap();
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         for i in 0..5000 {
@@ -961,14 +1017,19 @@ mod tests {
             b.add(&f, Pose2::new(2.5, 2.0, 0.0), 1.0).unwrap();
         }
         let s = b.build().unwrap();
-        for _ in 0..50 {
-            let q: Vec<f64> = (0..3).map(|_| rng.random::<f64>()).collect();
-            let got: Vec<u32> = s.nearest(&q, 37).iter().map(|c| c.pos).collect();
-            let mut all: Vec<Cand> =
-                (0..s.len()).map(|pos| Cand { dist: s.distance(&q, pos), pos: pos as u32 }).collect();
-            all.sort();
-            let want: Vec<u32> = all[..37].iter().map(|c| c.pos).collect();
-            assert_eq!(got, want);
+        for cap in [0.2, 1.0] {
+            // A cap of 1 needs 32-bit sums (3 · 255² > 65535), 0.2 fits 16-bit ones.
+            let mut s = s.clone();
+            s.cap = NeighbourSamplerConfig { feature_cap: cap, ..s.config.clone() }.cap_steps();
+            for _ in 0..50 {
+                let q: Vec<f64> = (0..3).map(|_| rng.random::<f64>()).collect();
+                let qb: Vec<u8> = q.iter().map(|&u| to_u8(u)).collect();
+                let got: Vec<Cand> = s.nearest(&q, 37);
+                let mut all: Vec<Cand> =
+                    (0..s.len()).map(|pos| Cand { dist: s.distance(&qb, pos), pos: pos as u32 }).collect();
+                all.sort();
+                assert_eq!(got, all[..37].to_vec());
+            }
         }
     }
 

@@ -191,6 +191,32 @@ impl FreeSpace {
         self.bits[(i / 64) as usize] >> (i % 64) & 1 == 1
     }
 
+    /// Whether cell `(ix, iy)` is free (false outside the grid).
+    #[inline]
+    pub fn is_free(&self, ix: u32, iy: u32) -> bool {
+        ix < self.width && iy < self.height && self.is_free_cell(ix, iy)
+    }
+
+    /// Number of free cells `(ix, iy)` of row `iy` with `ix` in `columns` (clipped to the grid): a popcount over the
+    /// bit set, 64 cells at a time.
+    pub fn free_cells_in_row(&self, iy: u32, columns: std::ops::Range<u32>) -> u32 {
+        let (a, b) = (columns.start.min(self.width), columns.end.min(self.width));
+        if iy >= self.height || a >= b {
+            return 0;
+        }
+        let row = u64::from(iy) * u64::from(self.width);
+        let (mut i, end) = (row + u64::from(a), row + u64::from(b));
+        let mut count = 0;
+        while i < end {
+            let (w, bit) = ((i / 64) as usize, i % 64);
+            let take = (64 - bit).min(end - i);
+            let mask = if take == 64 { u64::MAX } else { ((1u64 << take) - 1) << bit };
+            count += (self.bits[w] & mask).count_ones();
+            i += take;
+        }
+        count
+    }
+
     /// Whether the point lies in a free cell.
     #[inline]
     pub fn contains(&self, x: f64, y: f64) -> bool {
@@ -270,6 +296,20 @@ mod tests {
         )
         .unwrap();
         assert_eq!(s, same);
+    }
+
+    #[test]
+    fn free_cells_in_row_counts_like_cell_tests() {
+        let (w, h) = (150u32, 3u32);
+        let free: Vec<bool> = (0..w * h).map(|i| i % 5 != 1 && i % 11 != 4).collect();
+        let s = FreeSpace::from_mask([0.0, 0.0], 1.0, w, h, &free).unwrap();
+        for iy in 0..h + 1 {
+            for (a, b) in [(0, 150), (3, 70), (63, 64), (64, 129), (10, 10), (140, 200), (5, 2)] {
+                let want = (a..b.min(w)).filter(|&ix| s.is_free(ix, iy)).count() as u32;
+                assert_eq!(s.free_cells_in_row(iy, a..b), want, "row {iy}, columns {a}..{b}");
+            }
+        }
+        assert!(!s.is_free(w, 0) && !s.is_free(0, h));
     }
 
     #[test]

@@ -321,7 +321,6 @@ fn bad_configurations_and_queries_are_refused() {
                 ..base.clone()
             },
         ),
-        ("feature_weights", NeighbourSamplerConfig { feature_weights: vec![1.0, -1.0, 1.0], ..base.clone() }),
         ("feature_cap", NeighbourSamplerConfig { feature_cap: f64::NAN, ..base.clone() }),
         ("rank_knots", NeighbourSamplerConfig { rank_knots: 1, ..base.clone() }),
     ];
