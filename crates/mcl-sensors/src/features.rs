@@ -114,7 +114,7 @@ impl<L: ScanFeatures, R: ScanFeatures> ScanFeatures for Either<L, R> {
 /// The centre of gravity of the fan polygon of the beams `used` of a scan, whose ranges are given by `range(i)`, in
 /// the sensor frame (module documentation). Beams not used are skipped: the polygon connects the end points of the
 /// used beams in beam order.
-fn fan_centroid(scan: &RangeScan, used: impl Fn(usize) -> bool, range: impl Fn(usize) -> f64) -> Point2 {
+pub(crate) fn fan_centroid(scan: &RangeScan, used: impl Fn(usize) -> bool, range: impl Fn(usize) -> f64) -> Point2 {
     let n = scan.len();
     let full_circle = n as f64 * scan.angle_increment.abs() >= TAU - 0.5 * scan.angle_increment.abs();
     let end = |i: usize| {
@@ -157,7 +157,7 @@ fn fan_centroid(scan: &RangeScan, used: impl Fn(usize) -> bool, range: impl Fn(u
 }
 
 /// The centroid in the robot frame, as `(distance, bearing)`.
-fn polar_in_robot(scan: &RangeScan, c: Point2) -> (f64, f64) {
+pub(crate) fn polar_in_robot(scan: &RangeScan, c: Point2) -> (f64, f64) {
     let p = scan.sensor_in_robot.transform_point(c);
     (p.x.hypot(p.y), p.y.atan2(p.x))
 }

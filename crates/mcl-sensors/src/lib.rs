@@ -11,6 +11,10 @@
 //! - [`ceiling`]: the upward ceiling camera (§2.7, §6.3) with an exact dual sampler.
 //! - [`features`]: scan features for the learned dual samplers (§5): the article's three and a robust set.
 //! - [`learned`]: training learned dual samplers (§5) and the [`LearnedDual`] adaptor to the filter.
+//! - [`quantile_features`]: order-statistic scan features (clipped centre of gravity, range quantiles, sector
+//!   quantiles) for the nearest-neighbour dual sampler.
+//! - [`neighbour_dual`]: training, saving and loading the nearest-neighbour dual sampler ([`NeighbourDual`]), the
+//!   real-data default.
 //! - [`bearing`]: the bearing camera of the article's simulations (§2.5; the reconstruction is in docs/experiments.md), with an exact dual sampler.
 
 pub mod bearing;
@@ -21,6 +25,8 @@ pub mod free_space;
 pub mod laser;
 pub mod learned;
 pub mod mixture;
+pub mod neighbour_dual;
+pub mod quantile_features;
 pub mod scan;
 pub mod sonar;
 
@@ -37,5 +43,10 @@ pub use learned::{
     free_space_of, importance_training_set, recommended_grid_config, synthetic_training_set,
 };
 pub use mixture::{Mixture, MixtureParams, SensorParamsError};
+pub use neighbour_dual::{
+    NeighbourDual, NeighbourDualConfig, NeighbourTrainingReport, TrainingLaser, TrainingScanner, load_neighbour_dual,
+    load_neighbour_dual_from_path, train_neighbour_dual,
+};
+pub use quantile_features::{QuantileFeatureConfig, QuantileFeatures};
 pub use scan::{RangeScan, ScanError};
 pub use sonar::{SonarModel, SonarParams};
