@@ -157,6 +157,29 @@ impl Enrichment {
         self.per_scan.iter().filter(|&&e| e > 0.0).count() as f64 / self.per_scan.len() as f64
     }
 
+    /// Fraction of scans whose enrichment is at least `x`.
+    pub fn at_least(&self, x: f64) -> f64 {
+        self.per_scan.iter().filter(|&&e| e >= x).count() as f64 / self.per_scan.len() as f64
+    }
+
+    /// The per-scan figures of the selected scans (pooled figures are left at zero).
+    pub fn select(&self, selected: &[bool]) -> Enrichment {
+        let per_scan = self.per_scan.iter().zip(selected).filter(|(_, s)| **s).map(|(e, _)| *e).collect();
+        Enrichment { per_scan, ..Enrichment::default() }
+    }
+
+    /// Median, share at 20× or more and share served, for reports.
+    pub fn short(&self) -> String {
+        format!(
+            "median {:.1}x, mean {:.1}x, {:.1}% of scans >= 20x, {:.1}% served ({} scans)",
+            self.median(),
+            self.mean(),
+            100.0 * self.at_least(20.0),
+            100.0 * self.served(),
+            self.per_scan.len()
+        )
+    }
+
     /// Pooled fraction over mean uniform fraction.
     pub fn pooled(&self) -> f64 {
         self.pooled_fraction / self.mean_uniform_fraction
@@ -262,6 +285,68 @@ pub fn csail() -> (OccupancyGrid, Vec<(RangeScan, Pose2)>) {
         })
         .collect();
     (map, cases)
+}
+
+/// The Intel Research Lab map built from the corrected log (`fixtures/maps/intel-corrected.yaml`) and the 910
+/// real scans of `data/intel_lab/` with their corrected poses (the join file's, in the frame of the corrected log and
+/// so of the map), each scan joined to its row by timestamp (within 1 ms).
+pub fn intel() -> (OccupancyGrid, Vec<(RangeScan, Pose2)>) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let map = mcl_maps::load_ros_map(root.join("fixtures/maps/intel-corrected.yaml")).expect("Intel map fixture").grid;
+    let dir = root.join("data/intel_lab");
+    let log = mcl_logs::read_carmen_file(
+        dir.join("intel-910scans-raw-odometry.flaser.log.gz"),
+        &mcl_logs::CarmenConfig::default(),
+    )
+    .expect("Intel scans");
+    let join = mcl_logs::read_join_file(dir.join("intel-910scans-raw-vs-corrected.txt")).expect("Intel join file");
+    let mut scans: Vec<_> = log.scans().collect();
+    scans.sort_by(|a, b| a.timestamp.total_cmp(&b.timestamp));
+    let cases: Vec<_> = join
+        .rows
+        .iter()
+        .map(|row| {
+            let k = scans.partition_point(|s| s.timestamp < row.timestamp - 1e-3);
+            let s = scans.get(k).filter(|s| (s.timestamp - row.timestamp).abs() < 1e-3).unwrap_or_else(|| {
+                panic!("no Intel scan within 1 ms of the join row at {}", row.timestamp);
+            });
+            let scan = RangeScan {
+                angle_min: s.angle_min,
+                angle_increment: s.angle_increment,
+                max_range: s.max_range,
+                sensor_in_robot: s.laser_pose_in_robot,
+                ranges: s.ranges.clone(),
+            };
+            (scan, row.corrected)
+        })
+        .collect();
+    assert_eq!(cases.len(), 910);
+    (map, cases)
+}
+
+/// Which real scans have a reference pose that fits the map (the definition of `tests/real_csail.rs`): at least
+/// half of the end points of ranges below 40 m lie within 0.075 m (1.5 pixels) of an occupied cell, by the
+/// likelihood field's distance table.
+pub fn fits_map(map: &OccupancyGrid, cases: &[(RangeScan, Pose2)]) -> Vec<bool> {
+    let field =
+        mcl_sensors::LikelihoodFieldParams { laser_max_range: mcl_logs::DEFAULT_MAX_RANGE, ..Default::default() }
+            .validate(map)
+            .expect("likelihood field");
+    cases
+        .iter()
+        .map(|(scan, pose)| {
+            let (mut hit, mut n) = (0usize, 0usize);
+            for (i, &r) in scan.ranges.iter().enumerate() {
+                if r < 40.0 {
+                    let a = pose.theta + scan.angle(i);
+                    let e = Point2::new(pose.x + r * a.cos(), pose.y + r * a.sin());
+                    n += 1;
+                    hit += usize::from(field.distances().at_world(e).is_some_and(|&d| f64::from(d) <= 0.075));
+                }
+            }
+            hit as f64 / n.max(1) as f64 >= 0.5
+        })
+        .collect()
 }
 
 /// Which sampler a measurement uses.

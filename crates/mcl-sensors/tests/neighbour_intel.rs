@@ -1,0 +1,94 @@
+//! The nearest-neighbour dual sampler on the 910 real Intel Research Lab scans (`data/intel_lab/`, 180 beams over
+//! 180°) against the map built from the corrected log (`fixtures/maps/intel-corrected.yaml`), trained with its
+//! defaults for the log's laser, and beside it the article's features on a grid, under the protocol of
+//! `neighbour_csail.rs` (1000 dual samples per scan; enrichment within 0.5 m and 30° over uniform; served = at least
+//! one sample near the truth).
+//!
+//! Asserted: a median enrichment of at least 50×, no sample outside the free space, a file of at most 20 MB, and
+//! the density of real queries integrates to one (quadrature). Run with `--nocapture` to see the figures.
+
+mod common;
+mod neighbour_common;
+
+use common::{Kind, SimpleLaser, intel, measure};
+use mcl_sensors::{
+    ArticleFeatures, Subsampled, SyntheticConfig, TrainingScanner, free_space_of, synthetic_training_set,
+};
+use neighbour_common::{default_config, enrichment, quadrature, train};
+use std::sync::OnceLock;
+
+struct Setup {
+    map: mcl_geometry::OccupancyGrid,
+    cases: Vec<(mcl_sensors::RangeScan, mcl_geometry::Pose2)>,
+    trained: neighbour_common::Trained,
+    config: mcl_sensors::NeighbourDualConfig,
+}
+
+fn setup() -> &'static Setup {
+    static SETUP: OnceLock<Setup> = OnceLock::new();
+    SETUP.get_or_init(|| {
+        let (map, cases) = intel();
+        let config = default_config(&cases, 3);
+        let trained = train(&map, &config);
+        println!(
+            "Intel neighbour sampler: trained in {:.1} s wall clock ({:.1} s simulating {} scans), file {:.2} MB, \
+             {:.2} MB in memory",
+            trained.train_seconds,
+            trained.simulate_seconds,
+            config.scans,
+            trained.file_bytes as f64 / 1e6,
+            trained.memory_bytes as f64 / 1e6
+        );
+        Setup { map, cases, trained, config }
+    })
+}
+
+#[test]
+fn intel_real_scans_meet_the_acceptance_figures() {
+    let s = setup();
+    let (e, outside) = enrichment(&s.trained.dual, &s.map, &s.cases, 1000, 11);
+    println!("Intel real scans, neighbour sampler: {}", e.short());
+    println!("  samples outside the free space: {outside}");
+    assert_eq!(outside, 0);
+    assert!(e.median() >= 50.0, "{}", e.short());
+    assert!(s.trained.file_bytes <= 20_000_000, "{} bytes", s.trained.file_bytes);
+}
+
+#[test]
+fn intel_simulated_scans_at_the_same_poses() {
+    let s = setup();
+    let scanner = TrainingScanner::new(&s.map, &s.config).unwrap();
+    let mut rng = mcl_filter::seeded(5);
+    let simulated: Vec<_> = s.cases.iter().map(|(_, p)| (scanner.simulate(p, &mut rng), *p)).collect();
+    let (e, outside) = enrichment(&s.trained.dual, &s.map, &simulated, 1000, 12);
+    println!("Intel scans simulated at the 910 poses, neighbour sampler: {}", e.short());
+    assert_eq!(outside, 0);
+    assert!(e.served() >= 0.97, "{}", e.short());
+}
+
+#[test]
+fn intel_query_densities_integrate_to_one() {
+    let s = setup();
+    for k in [0, 450, 900] {
+        let (total, cells) = quadrature(&s.trained.dual, &s.map, &s.cases[k].0);
+        println!("Intel scan {k}: ∫ q̄ = {total:.5} by quadrature over {cells} lattice cells");
+        assert!((total - 1.0).abs() < 0.01, "scan {k}: ∫ q̄ = {total}");
+    }
+}
+
+#[test]
+fn intel_article_features_under_the_same_protocol() {
+    let (map, cases) = intel();
+    let free = free_space_of(&map).unwrap();
+    let mut laser = SimpleLaser::new(&map, 60, 81.83);
+    laser.sigma = 0.05;
+    laser.p_max = 0.03;
+    laser.p_short = 0.03;
+    let features = Subsampled::new(ArticleFeatures, 60).unwrap();
+    let simulate = |x: &_, rng: &mut _| laser.simulate(x, rng);
+    let set = synthetic_training_set(&features, &free, simulate, &SyntheticConfig { scans: 300_000, seed: 3 }).unwrap();
+    let m = measure(features, &set, &map, Kind::Grid, &cases, 1000, 11);
+    let e = &m.enrichment;
+    println!("Intel real scans, article features on a grid: {}", e.short());
+    assert!(e.mean() >= 20.0, "{}", e.short());
+}
