@@ -43,11 +43,11 @@
 //! * Building: rank tables (one sort per feature), O(n d log n).
 //! * Preparing a query: the k nearest neighbours by one pass over the training ranks, sixteen tuples at a time (a
 //!   kd-tree cannot prune with capped distances in a dozen dimensions: a bound on one coordinate is at most `C²`,
-//!   below the typical k-th distance), then the free area of each box (one pass over the map cells it covers) and
-//!   a spatial index of the boxes: the keys of the `2h × 2h` index squares each box touches (at most four),
+//!   below the typical k-th distance), then the free area of each box (a pass over the rows of map cells it
+//!   covers) and a spatial index of the boxes: the keys of the index cells each box touches (at most eight),
 //!   sorted.
 //! * `log_density`: one free-space test, one binary search in the index, then a test per box touching the pose's
-//!   index square: O(log k + boxes there), not O(k).
+//!   index cell (a `2h × 2h` square × a heading bin at least `2h_θ` wide): O(log k + boxes there), not O(k).
 //! * Sampling: one binary search over the cumulative box weights and, on average, `1 / (free share of the box)`
 //!   uniform draws.
 //! * Memory (and file size): `d + 6` bytes per training tuple (ranks as one byte, a step of 1/255 in rank, well
@@ -62,7 +62,7 @@ use crate::mass_tree::ConfigError;
 use crate::persist::{PersistError, SamplerFile, decode_validated};
 use crate::sampler::PoseSampler;
 use crate::support::FreeSpace;
-use mcl_geometry::{Pose2, angle_diff, wrap_angle};
+use mcl_geometry::{Pose2, wrap_angle};
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 use std::collections::BinaryHeap;
@@ -464,10 +464,15 @@ pub struct NeighbourQuery {
     boxes: Vec<NeighbourBox>,
     /// Cumulative box weights, for drawing.
     cumulative: Vec<f64>,
-    /// Index squares: `(key, box)` sorted by key, then box.
-    index: Vec<(u64, u32)>,
+    /// Boxes touching each index cell (a square of the plane × a bin of headings), cell after cell.
+    index: Vec<u32>,
+    /// Open-addressing hash table of the occupied index cells: `(key, start, end)` into `index`; `EMPTY` keys
+    /// mark free slots. Its length is a power of two.
+    table: Vec<(u64, u32, u32)>,
     index_origin: [f64; 2],
     index_cell: f64,
+    heading_bins: u32,
+    heading_bin: f64,
     /// Distance (rank units) to the farthest neighbour used.
     radius: f64,
 }
@@ -483,16 +488,45 @@ impl NeighbourQuery {
         self.radius
     }
 
-    /// Number of `(index square, box)` entries of the spatial index.
+    /// Number of `(index cell, box)` entries of the spatial index.
     pub fn index_len(&self) -> usize {
         self.index.len()
     }
 
+    /// The boxes touching the index cell `key` (their indices, ascending).
     #[inline]
-    fn key(&self, x: f64, y: f64) -> Option<u64> {
+    fn cell(&self, key: u64) -> &[u32] {
+        let mask = self.table.len() - 1;
+        let mut slot = hash_slot(key, mask);
+        loop {
+            let (k, start, end) = self.table[slot];
+            if k == key {
+                return &self.index[start as usize..end as usize];
+            }
+            if k == EMPTY {
+                return &[];
+            }
+            slot = (slot + 1) & mask;
+        }
+    }
+
+    /// The index square of a point, `None` off the indexed area.
+    #[inline]
+    fn square(&self, x: f64, y: f64) -> Option<(u64, u64)> {
         let gx = ((x - self.index_origin[0]) / self.index_cell).floor();
         let gy = ((y - self.index_origin[1]) / self.index_cell).floor();
-        (gx >= 0.0 && gy >= 0.0 && gx < 4e9 && gy < 4e9).then_some(((gx as u64) << 32) | gy as u64)
+        (gx >= 0.0 && gy >= 0.0 && gx < 16e6 && gy < 16e6).then_some((gx as u64, gy as u64))
+    }
+
+    /// The heading bin of `θ` in [−π, π].
+    #[inline]
+    fn bin(&self, theta: f64) -> u64 {
+        (((theta + PI) / self.heading_bin).floor().max(0.0) as u64).min(u64::from(self.heading_bins) - 1)
+    }
+
+    #[inline]
+    fn key(gx: u64, gy: u64, bin: u64) -> u64 {
+        (gx << 40) | (gy << 16) | bin
     }
 }
 
@@ -556,6 +590,21 @@ impl Accumulator for u32 {
         self
     }
 }
+/// The key of an empty slot of the index's hash table (no index cell has it: its square would lie beyond 2²⁴).
+const EMPTY: u64 = u64::MAX;
+
+/// The home slot of a key: Fibonacci hashing.
+#[inline]
+fn hash_slot(key: u64, mask: usize) -> usize {
+    (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as usize & mask
+}
+
+/// A half-width with the slack of box membership tests.
+#[inline]
+fn slack(h: f64) -> f64 {
+    h * (1.0 + 1e-12) + 1e-12
+}
+
 /// Misses of the rejection draw before a box is sampled over its free cells.
 const REJECTION_TRIES: usize = 16;
 
@@ -799,26 +848,62 @@ impl NeighbourSampler {
             acc += b.weight;
             cumulative.push(acc);
         }
+        // Index squares as wide as the widest box, heading bins at least as wide as the widest heading range, so
+        // that a box touches at most 2 × 2 squares × 2 bins.
         let index_cell = 2.0 * shapes.iter().map(|s| s.0).fold(0.0, f64::max);
+        let widest = 2.0 * shapes.iter().map(|s| s.1).fold(0.0, f64::max);
+        let heading_bins = ((2.0 * PI / widest).floor() as u32).max(1);
         let ([ox, oy], _) = self.support.bounds();
         // One index square beyond the map on each side, so that every box corner has a non-negative key.
         let index_origin = [ox - index_cell, oy - index_cell];
-        let mut q = NeighbourQuery { boxes, cumulative, index: Vec::new(), index_origin, index_cell, radius };
-        let mut index = Vec::with_capacity(q.boxes.len() * 4);
+        let mut q = NeighbourQuery {
+            boxes,
+            cumulative,
+            index: Vec::new(),
+            table: Vec::new(),
+            index_origin,
+            index_cell,
+            heading_bins,
+            heading_bin: 2.0 * PI / f64::from(heading_bins),
+            radius,
+        };
+        let mut entries: Vec<(u64, u32)> = Vec::with_capacity(q.boxes.len() * 8);
         for (i, b) in q.boxes.iter().enumerate() {
             // The faces with the slack of `inside`, so that a point a rounding error outside still finds its box.
-            let h = b.half_width * (1.0 + 1e-12) + 1e-12;
-            let (c0, c1) = (q.key(b.centre[0] - h, b.centre[1] - h), q.key(b.centre[0] + h, b.centre[1] + h));
-            if let (Some(c0), Some(c1)) = (c0, c1) {
-                for gx in (c0 >> 32)..=(c1 >> 32) {
-                    for gy in (c0 & 0xffff_ffff)..=(c1 & 0xffff_ffff) {
-                        index.push(((gx << 32) | gy, i as u32));
+            let h = slack(b.half_width);
+            let (Some(c0), Some(c1)) =
+                (q.square(b.centre[0] - h, b.centre[1] - h), q.square(b.centre[0] + h, b.centre[1] + h))
+            else {
+                continue;
+            };
+            let ht = slack(b.half_heading);
+            let t0 = ((b.centre[2] - ht + PI) / q.heading_bin).floor() as i64;
+            let t1 = ((b.centre[2] + ht + PI) / q.heading_bin).floor() as i64;
+            let bins = (t1 - t0 + 1).min(i64::from(heading_bins));
+            for gx in c0.0..=c1.0 {
+                for gy in c0.1..=c1.1 {
+                    for t in t0..t0 + bins {
+                        let bin = t.rem_euclid(i64::from(heading_bins)) as u64;
+                        entries.push((NeighbourQuery::key(gx, gy, bin), i as u32));
                     }
                 }
             }
         }
-        index.sort_unstable();
-        q.index = index;
+        entries.sort_unstable();
+        let cells = entries.chunk_by(|a, b| a.0 == b.0).count();
+        let mask = (2 * cells).next_power_of_two().max(16) - 1;
+        let mut table = vec![(EMPTY, 0u32, 0u32); mask + 1];
+        let mut start = 0usize;
+        for run in entries.chunk_by(|a, b| a.0 == b.0) {
+            let mut slot = hash_slot(run[0].0, mask);
+            while table[slot].0 != EMPTY {
+                slot = (slot + 1) & mask;
+            }
+            table[slot] = (run[0].0, start as u32, (start + run.len()) as u32);
+            start += run.len();
+        }
+        q.index = entries.into_iter().map(|e| e.1).collect();
+        q.table = table;
         Ok(q)
     }
 
@@ -857,13 +942,22 @@ impl NeighbourSampler {
         [0.5 * (xr[0] + xr[1]), 0.5 * (yr[0] + yr[1])]
     }
 
+    /// Whether `(x, y, θ)`, θ in [−π, π], lies in box `b` (with a hair of slack, so that rounding in the draw
+    /// never puts a sample just outside its own box).
     #[inline]
     fn inside(b: &NeighbourBox, x: f64, y: f64, theta: f64) -> bool {
-        // A hair of slack so that rounding in the draw never puts a sample just outside its own box.
-        let h = b.half_width * (1.0 + 1e-12) + 1e-12;
-        (x - b.centre[0]).abs() <= h
-            && (y - b.centre[1]).abs() <= h
-            && angle_diff(theta, b.centre[2]).abs() <= b.half_heading * (1.0 + 1e-12) + 1e-12
+        let h = slack(b.half_width);
+        if (x - b.centre[0]).abs() > h || (y - b.centre[1]).abs() > h {
+            return false;
+        }
+        // Both headings lie in [−π, π]: one turn at most brings the difference into [−π, π].
+        let mut d = theta - b.centre[2];
+        if d > PI {
+            d -= 2.0 * PI;
+        } else if d < -PI {
+            d += 2.0 * PI;
+        }
+        d.abs() <= slack(b.half_heading)
     }
 
     /// `q̄(x | f)` of a prepared query (not its logarithm).
@@ -872,15 +966,9 @@ impl NeighbourSampler {
         if !(x.is_finite() && y.is_finite() && t.is_finite() && self.support.contains(x, y)) {
             return 0.0;
         }
-        let Some(key) = q.key(x, y) else { return 0.0 };
-        let start = q.index.partition_point(|e| e.0 < key);
-        q.index[start..]
-            .iter()
-            .take_while(|e| e.0 == key)
-            .map(|e| &q.boxes[e.1 as usize])
-            .filter(|b| Self::inside(b, x, y, t))
-            .map(|b| b.density)
-            .sum()
+        let Some((gx, gy)) = q.square(x, y) else { return 0.0 };
+        let key = NeighbourQuery::key(gx, gy, q.bin(t));
+        q.cell(key).iter().map(|&i| &q.boxes[i as usize]).filter(|b| Self::inside(b, x, y, t)).map(|b| b.density).sum()
     }
 
     /// `q̄(x | f)` by a pass over every box, without the spatial index (a reference for tests).
@@ -915,7 +1003,9 @@ impl PoseSampler for NeighbourSampler {
     }
 
     fn log_density_prepared(&self, query: &NeighbourQuery, pose: &Pose2) -> f64 {
-        self.density_prepared(query, pose).ln()
+        let q = self.density_prepared(query, pose);
+        // Most poses a filter asks about lie outside every box: no logarithm of zero for them.
+        if q > 0.0 { q.ln() } else { f64::NEG_INFINITY }
     }
 }
 
