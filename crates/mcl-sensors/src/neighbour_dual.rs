@@ -245,6 +245,8 @@ pub struct TrainingScanner {
     geometry: ScanGeometry,
     angle_min: f64,
     angle_increment: f64,
+    /// Rays are cast this far; a ray reaching it reads as a no-return.
+    cast_limit: f64,
 }
 
 impl TrainingScanner {
@@ -258,7 +260,14 @@ impl TrainingScanner {
         let (n, m) = (g.n_beams, used.len());
         let angle_increment =
             if m < n && m > 1 { g.angle_increment * (n - 1) as f64 / (m - 1) as f64 } else { g.angle_increment };
+        // When the features treat every beam beyond `no_return_range` as a no-return, a ray need not be cast
+        // farther than that plus a margin the noise cannot cross (short readings, drawn below the true range, need
+        // the whole ray).
+        let l = config.laser;
+        let far = config.features.no_return_range + 1.0 + 10.0 * l.sigma;
+        let cast_limit = if l.p_short > 0.0 || !far.is_finite() { l.max_range } else { l.max_range.min(far) };
         Ok(Self {
+            cast_limit,
             mask: map.block_mask(&raycast),
             fan: RayFan::new(&angles),
             laser: config.laser,
@@ -273,10 +282,10 @@ impl TrainingScanner {
         let sensor = pose.compose(&self.geometry.sensor_in_robot);
         let l = &self.laser;
         let mut ranges = vec![0.0; self.fan.len()];
-        self.mask.cast_fan(&sensor, &self.fan, l.max_range, &mut ranges);
+        self.mask.cast_fan(&sensor, &self.fan, self.cast_limit, &mut ranges);
         for r in &mut ranges {
             let u: f64 = rng.random();
-            *r = if *r >= l.max_range || u < l.p_no_return {
+            *r = if *r >= self.cast_limit || u < l.p_no_return {
                 l.max_range
             } else if u < l.p_no_return + l.p_short {
                 rng.random::<f64>() * *r

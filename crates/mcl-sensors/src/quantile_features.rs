@@ -14,7 +14,8 @@
 //!    `⌊i · k / n⌋`).
 //!
 //! A quantile `p` of `m` sorted values `v₀ ≤ … ≤ v_{m−1}` interpolates linearly at position `p (m − 1)` (so the
-//! median of an even count is the mean of the two middle values). A no-return beam (`r ≥ max_range`) counts as the
+//! median of an even count is the mean of the two middle values). A no-return beam (`r ≥ max_range`, or beyond
+//! [`QuantileFeatureConfig::no_return_range`]) counts as the
 //! clip ("far") in the quantiles; in the polygon it is left out when
 //! [`QuantileFeatureConfig::skip_no_returns`] is set (unless the scan has no return at all), else it reads as the
 //! clip. A scan without beams has NaN features, which the samplers refuse.
@@ -31,6 +32,10 @@ pub struct QuantileFeatureConfig {
     pub cog_clip: f64,
     /// Leave no-return beams out of the polygon (default true).
     pub skip_no_returns: bool,
+    /// Beams at or beyond this range, metres, count as no-returns, as those at the scan's `max_range` do (default
+    /// `+∞`: only those). Nothing about a beam beyond it then matters, so training scans need rays cast no
+    /// farther.
+    pub no_return_range: f64,
     /// Ranges are clipped at this many metres for the quantiles (default 20).
     pub range_clip: f64,
     /// Quantiles of all clipped ranges, each in [0, 1] (default 0.1, 0.5, 0.9).
@@ -48,6 +53,7 @@ impl Default for QuantileFeatureConfig {
         Self {
             cog_clip: 8.0,
             skip_no_returns: true,
+            no_return_range: f64::INFINITY,
             range_clip: 20.0,
             quantiles: vec![0.1, 0.5, 0.9],
             sectors: 12,
@@ -62,6 +68,9 @@ impl QuantileFeatureConfig {
         let bad = |field, value, expected| Err(FeatureConfigError { field, value, expected });
         if !(self.cog_clip.is_finite() && self.cog_clip > 0.0) {
             return bad("cog_clip", self.cog_clip, "> 0 and finite");
+        }
+        if self.no_return_range.is_nan() || self.no_return_range <= 0.0 {
+            return bad("no_return_range", self.no_return_range, "> 0");
         }
         if !(self.range_clip.is_finite() && self.range_clip > 0.0) {
             return bad("range_clip", self.range_clip, "> 0 and finite");
@@ -131,16 +140,17 @@ impl ScanFeatures for QuantileFeatures {
             out.iter_mut().for_each(|v| *v = f64::NAN);
             return;
         }
+        let limit = scan.max_range.min(c.no_return_range);
         let cog_range = |i: usize| {
             let r = scan.ranges[i];
-            if r >= scan.max_range || r > c.cog_clip { c.cog_clip } else { r }
+            if r >= limit || r > c.cog_clip { c.cog_clip } else { r }
         };
-        let skip = c.skip_no_returns && scan.ranges.iter().any(|&r| r < scan.max_range || r.is_nan());
-        let used = |i: usize| !(skip && scan.ranges[i] >= scan.max_range);
+        let skip = c.skip_no_returns && scan.ranges.iter().any(|&r| r < limit || r.is_nan());
+        let used = |i: usize| !(skip && scan.ranges[i] >= limit);
         let (d, b) = polar_in_robot(scan, fan_centroid(scan, used, cog_range));
         out[0] = d;
         out[1] = b;
-        let clipped = |r: f64| if r >= scan.max_range || r > c.range_clip { c.range_clip } else { r };
+        let clipped = |r: f64| if r >= limit || r > c.range_clip { c.range_clip } else { r };
         // NaN ranges make the features NaN (the samplers then refuse the scan).
         if scan.ranges.iter().any(|r| r.is_nan()) {
             out[2..].iter_mut().for_each(|v| *v = f64::NAN);
@@ -172,6 +182,10 @@ impl ScanFeatures for QuantileFeatures {
         h.write(b"mcl-sensors/QuantileFeatures/v1");
         h.write_f64(c.cog_clip);
         h.write(&[u8::from(c.skip_no_returns)]);
+        if c.no_return_range.is_finite() {
+            h.write(b"no-return-range");
+            h.write_f64(c.no_return_range);
+        }
         h.write_f64(c.range_clip);
         h.write_u64(c.quantiles.len() as u64);
         for &p in &c.quantiles {
@@ -215,6 +229,22 @@ mod tests {
         // Sectors of four beams: medians of (1, 2, 3, 4), (5, 6, 7, 8), (9, 10, 20, 20).
         assert_eq!(&out[5..8], &[2.5, 6.5, 15.0]);
         assert_eq!(f.names()[7], "sector2_q50");
+    }
+
+    #[test]
+    fn beams_beyond_the_no_return_range_read_as_no_returns() {
+        let f = QuantileFeatureConfig { no_return_range: 20.0, ..Default::default() }.validate().unwrap();
+        let mut r: Vec<f64> = (0..60).map(|i| 1.0 + 0.1 * f64::from(i)).collect();
+        let (mut a, mut b, mut c) = (vec![0.0; f.dim()], vec![0.0; f.dim()], vec![0.0; f.dim()]);
+        r[7] = 25.0;
+        f.compute(&scan(r.clone()), &mut a);
+        r[7] = 30.0; // the scan's max range: a no-return
+        f.compute(&scan(r.clone()), &mut b);
+        assert_eq!(a, b);
+        r[7] = 19.0;
+        f.compute(&scan(r), &mut c);
+        assert_ne!(a[..2], c[..2], "a return below the range is in the polygon");
+        assert!(QuantileFeatureConfig { no_return_range: 0.0, ..Default::default() }.validate().is_err());
     }
 
     #[test]

@@ -22,9 +22,19 @@ fn config(scans: usize, seed: u64) -> NeighbourDualConfig {
 
 #[test]
 fn training_scans_have_the_beams_real_scans_are_subsampled_to() {
-    let map = mcl_maps::office();
     let mut c = config(10, 1);
     c.laser.sigma = 0.0;
+    same_features_as_full_casts(&c, true);
+    // With a no-return range the rays are cast only that far, and the features do not change.
+    c.features.no_return_range = 4.0;
+    same_features_as_full_casts(&c, false);
+}
+
+/// Simulated scans give the features of noise-free casts of every beam of the real laser (to 30 m), and with
+/// `same_scan` the very scan `Subsampled` makes of them.
+fn same_features_as_full_casts(c: &NeighbourDualConfig, same_scan: bool) {
+    let map = mcl_maps::office();
+    let mut c = c.clone();
     c.geometry = c.geometry.with_sensor(Pose2::new(0.12, -0.03, 0.02));
     let scanner = TrainingScanner::new(&map, &c).unwrap();
     let features = c.feature_map().unwrap();
@@ -47,7 +57,9 @@ fn training_scans_have_the_beams_real_scans_are_subsampled_to() {
             ranges,
         };
         let simulated = scanner.simulate(&x, &mut rng);
-        assert_eq!(features.subsample(&real), simulated);
+        if same_scan {
+            assert_eq!(features.subsample(&real), simulated);
+        }
         let (mut a, mut b) = (vec![0.0; features.dim()], vec![0.0; features.dim()]);
         features.compute(&real, &mut a);
         features.compute(&simulated, &mut b);
