@@ -44,10 +44,11 @@
 //! * Preparing a query: the k nearest neighbours by one pass over the training ranks, sixteen tuples at a time (a
 //!   kd-tree cannot prune with capped distances in a dozen dimensions: a bound on one coordinate is at most `C²`,
 //!   below the typical k-th distance), then the free area of each box (a pass over the rows of map cells it
-//!   covers) and a spatial index of the boxes: the keys of the index cells each box touches (at most eight),
-//!   sorted.
-//! * `log_density`: one free-space test, one binary search in the index, then a test per box touching the pose's
-//!   index cell (a `2h × 2h` square × a heading bin at least `2h_θ` wide): O(log k + boxes there), not O(k).
+//!   covers) and a spatial index of the boxes: a bit set of the index squares some box touches (each box touches
+//!   at most four), with ranks, and the boxes of each such square.
+//! * `log_density`: one free-space test, one bit of the index's bit set (a few kilobytes: most poses away from
+//!   every box stop there), then a test per box touching the pose's `2h × 2h` index square: O(boxes there), not
+//!   O(k).
 //! * Sampling: one binary search over the cumulative box weights and, on average, `1 / (free share of the box)`
 //!   uniform draws.
 //! * Memory (and file size): `d + 6` bytes per training tuple (ranks as one byte, a step of 1/255 in rank, well
@@ -464,15 +465,17 @@ pub struct NeighbourQuery {
     boxes: Vec<NeighbourBox>,
     /// Cumulative box weights, for drawing.
     cumulative: Vec<f64>,
-    /// Boxes touching each index cell (a square of the plane × a bin of headings), cell after cell.
+    /// The spatial index: the plane is cut into squares; `occupied` has one bit per square (row by row), set where
+    /// some box touches the square; `rank[w]` counts the set bits of the words before word `w`; the `r`-th
+    /// occupied square's boxes are `index[offsets[r]..offsets[r + 1]]`.
+    occupied: Vec<u64>,
+    rank: Vec<u32>,
+    offsets: Vec<u32>,
     index: Vec<u32>,
-    /// Open-addressing hash table of the occupied index cells: `(key, start, end)` into `index`; `EMPTY` keys
-    /// mark free slots. Its length is a power of two.
-    table: Vec<(u64, u32, u32)>,
     index_origin: [f64; 2],
     index_cell: f64,
-    heading_bins: u32,
-    heading_bin: f64,
+    index_width: u64,
+    index_height: u64,
     /// Distance (rank units) to the farthest neighbour used.
     radius: f64,
 }
@@ -493,40 +496,29 @@ impl NeighbourQuery {
         self.index.len()
     }
 
-    /// The boxes touching the index cell `key` (their indices, ascending).
+    /// The square of a point, `None` off the indexed area.
     #[inline]
-    fn cell(&self, key: u64) -> &[u32] {
-        let mask = self.table.len() - 1;
-        let mut slot = hash_slot(key, mask);
-        loop {
-            let (k, start, end) = self.table[slot];
-            if k == key {
-                return &self.index[start as usize..end as usize];
-            }
-            if k == EMPTY {
-                return &[];
-            }
-            slot = (slot + 1) & mask;
+    fn square(&self, x: f64, y: f64) -> Option<u64> {
+        let gx = (x - self.index_origin[0]) / self.index_cell;
+        let gy = (y - self.index_origin[1]) / self.index_cell;
+        // Truncation is the floor for the non-negative values kept.
+        if gx >= 0.0 && gy >= 0.0 && gx < self.index_width as f64 && gy < self.index_height as f64 {
+            Some(gy as u64 * self.index_width + gx as u64)
+        } else {
+            None
         }
     }
 
-    /// The index square of a point, `None` off the indexed area.
+    /// The boxes touching square `sq` (their indices, ascending).
     #[inline]
-    fn square(&self, x: f64, y: f64) -> Option<(u64, u64)> {
-        let gx = ((x - self.index_origin[0]) / self.index_cell).floor();
-        let gy = ((y - self.index_origin[1]) / self.index_cell).floor();
-        (gx >= 0.0 && gy >= 0.0 && gx < 16e6 && gy < 16e6).then_some((gx as u64, gy as u64))
-    }
-
-    /// The heading bin of `θ` in [−π, π].
-    #[inline]
-    fn bin(&self, theta: f64) -> u64 {
-        (((theta + PI) / self.heading_bin).floor().max(0.0) as u64).min(u64::from(self.heading_bins) - 1)
-    }
-
-    #[inline]
-    fn key(gx: u64, gy: u64, bin: u64) -> u64 {
-        (gx << 40) | (gy << 16) | bin
+    fn boxes_at(&self, sq: u64) -> &[u32] {
+        let (w, bit) = ((sq / 64) as usize, sq % 64);
+        let word = self.occupied[w];
+        if word >> bit & 1 == 0 {
+            return &[];
+        }
+        let r = (self.rank[w] + (word & ((1u64 << bit) - 1)).count_ones()) as usize;
+        &self.index[self.offsets[r] as usize..self.offsets[r + 1] as usize]
     }
 }
 
@@ -590,15 +582,6 @@ impl Accumulator for u32 {
         self
     }
 }
-/// The key of an empty slot of the index's hash table (no index cell has it: its square would lie beyond 2²⁴).
-const EMPTY: u64 = u64::MAX;
-
-/// The home slot of a key: Fibonacci hashing.
-#[inline]
-fn hash_slot(key: u64, mask: usize) -> usize {
-    (key.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as usize & mask
-}
-
 /// A half-width with the slack of box membership tests.
 #[inline]
 fn slack(h: f64) -> f64 {
@@ -848,26 +831,31 @@ impl NeighbourSampler {
             acc += b.weight;
             cumulative.push(acc);
         }
-        // Index squares as wide as the widest box, heading bins at least as wide as the widest heading range, so
-        // that a box touches at most 2 × 2 squares × 2 bins.
-        let index_cell = 2.0 * shapes.iter().map(|s| s.0).fold(0.0, f64::max);
-        let widest = 2.0 * shapes.iter().map(|s| s.1).fold(0.0, f64::max);
-        let heading_bins = ((2.0 * PI / widest).floor() as u32).max(1);
-        let ([ox, oy], _) = self.support.bounds();
-        // One index square beyond the map on each side, so that every box corner has a non-negative key.
-        let index_origin = [ox - index_cell, oy - index_cell];
+        // Index squares at least as wide as the widest box, so that a box touches at most 2 × 2 of them; coarser
+        // on a vast map, so that the bit set stays within 2²⁰ squares (128 KB).
+        let ([ox, oy], [x1, y1]) = self.support.bounds();
+        let mut index_cell = 2.0 * shapes.iter().map(|s| s.0).fold(0.0, f64::max);
+        let squares = |c: f64| (((x1 - ox) / c).ceil() as u64 + 2, ((y1 - oy) / c).ceil() as u64 + 2);
+        while squares(index_cell).0 * squares(index_cell).1 > 1 << 20 {
+            index_cell *= 2.0;
+        }
+        let (index_width, index_height) = squares(index_cell);
+        let words = (index_width * index_height).div_ceil(64) as usize;
         let mut q = NeighbourQuery {
             boxes,
             cumulative,
+            occupied: vec![0; words],
+            rank: Vec::with_capacity(words),
+            offsets: Vec::new(),
             index: Vec::new(),
-            table: Vec::new(),
-            index_origin,
+            // One square beyond the map on each side, so that every box corner lies on a square.
+            index_origin: [ox - index_cell, oy - index_cell],
             index_cell,
-            heading_bins,
-            heading_bin: 2.0 * PI / f64::from(heading_bins),
+            index_width,
+            index_height,
             radius,
         };
-        let mut entries: Vec<(u64, u32)> = Vec::with_capacity(q.boxes.len() * 8);
+        let mut entries: Vec<(u64, u32)> = Vec::with_capacity(q.boxes.len() * 4);
         for (i, b) in q.boxes.iter().enumerate() {
             // The faces with the slack of `inside`, so that a point a rounding error outside still finds its box.
             let h = slack(b.half_width);
@@ -876,34 +864,26 @@ impl NeighbourSampler {
             else {
                 continue;
             };
-            let ht = slack(b.half_heading);
-            let t0 = ((b.centre[2] - ht + PI) / q.heading_bin).floor() as i64;
-            let t1 = ((b.centre[2] + ht + PI) / q.heading_bin).floor() as i64;
-            let bins = (t1 - t0 + 1).min(i64::from(heading_bins));
-            for gx in c0.0..=c1.0 {
-                for gy in c0.1..=c1.1 {
-                    for t in t0..t0 + bins {
-                        let bin = t.rem_euclid(i64::from(heading_bins)) as u64;
-                        entries.push((NeighbourQuery::key(gx, gy, bin), i as u32));
-                    }
+            let (x0, y0, x1, y1) = (c0 % index_width, c0 / index_width, c1 % index_width, c1 / index_width);
+            for gy in y0..=y1 {
+                for gx in x0..=x1 {
+                    entries.push((gy * index_width + gx, i as u32));
                 }
             }
         }
         entries.sort_unstable();
-        let cells = entries.chunk_by(|a, b| a.0 == b.0).count();
-        let mask = (2 * cells).next_power_of_two().max(16) - 1;
-        let mut table = vec![(EMPTY, 0u32, 0u32); mask + 1];
-        let mut start = 0usize;
         for run in entries.chunk_by(|a, b| a.0 == b.0) {
-            let mut slot = hash_slot(run[0].0, mask);
-            while table[slot].0 != EMPTY {
-                slot = (slot + 1) & mask;
-            }
-            table[slot] = (run[0].0, start as u32, (start + run.len()) as u32);
-            start += run.len();
+            let sq = run[0].0;
+            q.occupied[(sq / 64) as usize] |= 1 << (sq % 64);
+            q.offsets.push(q.index.len() as u32);
+            q.index.extend(run.iter().map(|e| e.1));
         }
-        q.index = entries.into_iter().map(|e| e.1).collect();
-        q.table = table;
+        q.offsets.push(q.index.len() as u32);
+        let mut total = 0u32;
+        for w in &q.occupied {
+            q.rank.push(total);
+            total += w.count_ones();
+        }
         Ok(q)
     }
 
@@ -966,9 +946,13 @@ impl NeighbourSampler {
         if !(x.is_finite() && y.is_finite() && t.is_finite() && self.support.contains(x, y)) {
             return 0.0;
         }
-        let Some((gx, gy)) = q.square(x, y) else { return 0.0 };
-        let key = NeighbourQuery::key(gx, gy, q.bin(t));
-        q.cell(key).iter().map(|&i| &q.boxes[i as usize]).filter(|b| Self::inside(b, x, y, t)).map(|b| b.density).sum()
+        let Some(sq) = q.square(x, y) else { return 0.0 };
+        q.boxes_at(sq)
+            .iter()
+            .map(|&i| &q.boxes[i as usize])
+            .filter(|b| Self::inside(b, x, y, t))
+            .map(|b| b.density)
+            .sum()
     }
 
     /// `q̄(x | f)` by a pass over every box, without the spatial index (a reference for tests).

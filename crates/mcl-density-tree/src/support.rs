@@ -176,8 +176,9 @@ impl FreeSpace {
     /// The cell holding a point, if it is inside the grid.
     #[inline]
     fn cell_of(&self, x: f64, y: f64) -> Option<(u32, u32)> {
-        let gx = ((x - self.origin[0]) / self.resolution).floor();
-        let gy = ((y - self.origin[1]) / self.resolution).floor();
+        let gx = (x - self.origin[0]) / self.resolution;
+        let gy = (y - self.origin[1]) / self.resolution;
+        // For non-negative values truncation is the floor (and cheaper: no library call on baseline x86-64).
         if gx >= 0.0 && gy >= 0.0 && gx < f64::from(self.width) && gy < f64::from(self.height) {
             Some((gx as u32, gy as u32))
         } else {

@@ -248,7 +248,7 @@ fn the_spatial_index_gives_the_brute_force_density() {
     let s = sampler(3, true);
     let mut rng = Rng::seed_from_u64(8);
     for q in queries(&s) {
-        assert!(q.index_len() <= 8 * q.boxes().len());
+        assert!(q.index_len() <= 4 * q.boxes().len());
         for i in 0..20_000 {
             // Half near a box (often on its faces' neighbourhood), half anywhere in the map.
             let p = if i % 2 == 0 {
