@@ -18,7 +18,7 @@ use common::{Kind, SimpleLaser, csail, fits_map, heavy, measure};
 use mcl_sensors::{
     ArticleFeatures, Subsampled, SyntheticConfig, TrainingScanner, free_space_of, synthetic_training_set,
 };
-use neighbour_common::{default_config, enrichment, quadrature, train};
+use neighbour_common::{block_bootstrap_median, default_config, enrichment, quadrature, train};
 use std::sync::OnceLock;
 
 struct Setup {
@@ -55,7 +55,9 @@ fn csail_real_scans_meet_the_acceptance_figures() {
     assert_eq!(s.fits.iter().filter(|&&f| f).count(), 371, "scans whose reference fits the map");
     let (e, outside) = enrichment(&s.trained.dual, &s.map, &s.cases, 1000, 11);
     let fitting = e.select(&s.fits);
+    let (lo, hi) = block_bootstrap_median(&e.per_scan, 20, 2000, 1);
     println!("CSAIL real scans, neighbour sampler: {}", e.short());
+    println!("  median: 95% block-bootstrap interval {lo:.1}x to {hi:.1}x (blocks of 20 consecutive scans)");
     println!("  the 371 fitting scans: {}", fitting.short());
     println!("  samples outside the free space: {outside}");
     assert_eq!(outside, 0);

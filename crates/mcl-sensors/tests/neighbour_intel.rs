@@ -14,7 +14,7 @@ use common::{Kind, SimpleLaser, intel, measure};
 use mcl_sensors::{
     ArticleFeatures, Subsampled, SyntheticConfig, TrainingScanner, free_space_of, synthetic_training_set,
 };
-use neighbour_common::{default_config, enrichment, quadrature, train};
+use neighbour_common::{block_bootstrap_median, default_config, enrichment, quadrature, train};
 use std::sync::OnceLock;
 
 struct Setup {
@@ -47,7 +47,9 @@ fn setup() -> &'static Setup {
 fn intel_real_scans_meet_the_acceptance_figures() {
     let s = setup();
     let (e, outside) = enrichment(&s.trained.dual, &s.map, &s.cases, 1000, 11);
+    let (lo, hi) = block_bootstrap_median(&e.per_scan, 20, 2000, 1);
     println!("Intel real scans, neighbour sampler: {}", e.short());
+    println!("  median: 95% block-bootstrap interval {lo:.1}x to {hi:.1}x (blocks of 20 consecutive scans)");
     println!("  samples outside the free space: {outside}");
     assert_eq!(outside, 0);
     assert!(e.median() >= 50.0, "{}", e.short());

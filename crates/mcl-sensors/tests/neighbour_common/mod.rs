@@ -126,3 +126,27 @@ pub fn quadrature(dual: &NeighbourDual, map: &OccupancyGrid, scan: &RangeScan) -
         * ht;
     (total, keys.len())
 }
+
+/// A 95% interval of the median of per-scan figures by a moving-block bootstrap: consecutive scans of a log are
+/// correlated (the robot sees the same corridor for many scans), so resamples are made of `block` consecutive scans
+/// at random starts, `resamples` times; the interval is the 2.5th and 97.5th percentiles of the resampled medians.
+pub fn block_bootstrap_median(values: &[f64], block: usize, resamples: usize, seed: u64) -> (f64, f64) {
+    use rand::RngExt;
+    let n = values.len();
+    let mut rng = mcl_filter::seeded(seed);
+    let mut medians: Vec<f64> = (0..resamples)
+        .map(|_| {
+            let mut v = Vec::with_capacity(n + block);
+            while v.len() < n {
+                let start = rng.random_range(0..=n - block);
+                v.extend_from_slice(&values[start..start + block]);
+            }
+            v.truncate(n);
+            v.sort_by(f64::total_cmp);
+            if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+        })
+        .collect();
+    medians.sort_by(f64::total_cmp);
+    let at = |p: f64| medians[((p * (resamples - 1) as f64).round() as usize).min(resamples - 1)];
+    (at(0.025), at(0.975))
+}
