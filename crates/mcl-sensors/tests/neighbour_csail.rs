@@ -107,7 +107,7 @@ fn csail_article_features_under_the_same_protocol() {
     let e = &m.enrichment;
     println!("CSAIL real scans, article features on a grid: {}", e.short());
     println!("  the 371 fitting scans: {}", e.select(&fits).short());
-    // The article's level (SPEC §3.4: about 36× on average for these features).
+    // A floor well below what these features reach on the real scans (33× on average, README).
     assert!(e.mean() >= 20.0, "{}", e.short());
 }
 
