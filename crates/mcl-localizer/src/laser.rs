@@ -6,7 +6,7 @@ use crate::params::{LaserModelType, LocalizationParams, ParamsError, ParamsError
 use mcl_filter::Either;
 use mcl_geometry::{Occupancy, OccupancyGrid, Point2, Pose2};
 use mcl_logs::LaserScan;
-use mcl_sensors::{BeamModel, LikelihoodField, RangeScan};
+use mcl_sensors::{BeamModel, LikelihoodField, RangeScan, ScanGeometry};
 
 /// How a log's scans become [`RangeScan`]s.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,6 +40,16 @@ impl ScanConversion {
             max_range: max,
             sensor_in_robot: self.laser_pose.unwrap_or(scan.laser_pose_in_robot),
             ranges,
+        }
+    }
+
+    /// The laser of a log's scan as the sensor models see it: its beams and the mounting [`Self::convert`] gives.
+    pub fn geometry(&self, scan: &LaserScan) -> ScanGeometry {
+        ScanGeometry {
+            angle_min: scan.angle_min,
+            angle_increment: scan.angle_increment,
+            n_beams: scan.ranges.len(),
+            sensor_in_robot: self.laser_pose.unwrap_or(scan.laser_pose_in_robot),
         }
     }
 }

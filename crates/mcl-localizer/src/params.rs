@@ -43,28 +43,83 @@ pub enum LaserModelType {
     Beam,
 }
 
-/// The feature map of the learned dual sampler.
+/// The feature map of the learned dual sampler. The discriminants enter sampler fingerprints: they stay as they
+/// are.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DualFeatures {
     /// The article's three features: centre of gravity (distance, bearing) and mean range.
-    Article,
+    Article = 0,
     /// Centre of gravity of ranges clipped at 8 m and the median range.
-    #[default]
-    Robust,
+    Robust = 1,
     /// The robust set plus minimum, maximum and six sector means.
-    Rich,
+    Rich = 2,
+    /// Seventeen order statistics: the clipped centre of gravity, three range percentiles and twelve sector
+    /// medians (`mcl_sensors::QuantileFeatures`), the features of the nearest-neighbour sampler.
+    #[default]
+    Quantile = 3,
 }
 
-/// The learned sampler structure.
+impl DualFeatures {
+    /// The name in parameter files.
+    pub fn name(self) -> &'static str {
+        match self {
+            DualFeatures::Article => "article",
+            DualFeatures::Robust => "robust",
+            DualFeatures::Rich => "rich",
+            DualFeatures::Quantile => "quantile",
+        }
+    }
+
+    /// The sampler a file gets when it names these features and no sampler: `neighbour` for `quantile`, `pool`
+    /// for the others.
+    pub fn default_sampler(self) -> DualSamplerKind {
+        match self {
+            DualFeatures::Quantile => DualSamplerKind::Neighbour,
+            _ => DualSamplerKind::Pool,
+        }
+    }
+}
+
+/// The learned sampler structure. The discriminants enter sampler fingerprints: they stay as they are.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DualSamplerKind {
     /// A grid over the feature values with a kd-tree over poses per cell (the article's §5).
-    Grid,
+    Grid = 0,
     /// Nearest-neighbour pools of training poses in standardised feature space.
+    Pool = 1,
+    /// Boxes around the poses of the nearest training scans in rank-normalised, capped feature distance,
+    /// restricted to the free space (`mcl_density_tree::NeighbourSampler`), trained for the log's laser: the
+    /// real-data default.
     #[default]
-    Pool,
+    Neighbour = 2,
+}
+
+impl DualSamplerKind {
+    /// The name in parameter files.
+    pub fn name(self) -> &'static str {
+        match self {
+            DualSamplerKind::Grid => "grid",
+            DualSamplerKind::Pool => "pool",
+            DualSamplerKind::Neighbour => "neighbour",
+        }
+    }
+
+    /// The features a file gets when it names this sampler and no features: `quantile` for `neighbour`,
+    /// `robust` for the others.
+    pub fn default_features(self) -> DualFeatures {
+        match self {
+            DualSamplerKind::Neighbour => DualFeatures::Quantile,
+            _ => DualFeatures::Robust,
+        }
+    }
+
+    /// Whether this sampler reads `features`: the neighbour sampler reads the quantile features only, the grid
+    /// and the pool sampler every other set.
+    pub fn reads(self, features: DualFeatures) -> bool {
+        (self == DualSamplerKind::Neighbour) == (features == DualFeatures::Quantile)
+    }
 }
 
 /// Which pose of the particle set is reported as the estimate.
@@ -138,9 +193,11 @@ pub struct LocalizationParams {
     pub initial_std_theta_deg: f64,
     /// The pose reported as the estimate. Default the heaviest cluster's mean.
     pub estimate: EstimateKind,
-    /// Features of the learned dual sampler. Default `robust`.
+    /// Features of the learned dual sampler. Default `quantile` (with `dual_sampler: neighbour`); a file that names
+    /// only `dual_sampler` gets that sampler's features ([`DualSamplerKind::default_features`]).
     pub dual_features: DualFeatures,
-    /// Structure of the learned dual sampler. Default `pool`.
+    /// Structure of the learned dual sampler. Default `neighbour`; a file that names only `dual_features` gets
+    /// the sampler of those features ([`DualFeatures::default_sampler`]).
     pub dual_sampler: DualSamplerKind,
     /// Synthetic training scans of the learned dual sampler (the article: about a million). Default 300 000.
     pub dual_training_scans: usize,
@@ -186,8 +243,8 @@ impl Default for LocalizationParams {
             initial_std_xy: 0.5,
             initial_std_theta_deg: 15.0,
             estimate: EstimateKind::Cluster,
-            dual_features: DualFeatures::Robust,
-            dual_sampler: DualSamplerKind::Pool,
+            dual_features: DualFeatures::Quantile,
+            dual_sampler: DualSamplerKind::Neighbour,
             dual_training_scans: 300_000,
             dual_beams: 60,
         }
@@ -238,6 +295,9 @@ pub enum ParamsErrorKind {
     /// A feature of nav2_amcl this program does not have was switched on.
     #[error("{0}")]
     Unsupported(String),
+    /// Two parameters that do not go together.
+    #[error("{0}")]
+    Conflict(String),
 }
 
 /// A parameter error naming the file, the line and the key where known, e.g.
@@ -524,6 +584,7 @@ impl LocalizationParams {
         let mut initial_pose: Option<Pose2> = None;
         let mut beamskip_on = false;
         let mut beamskip_keys = Vec::new();
+        let (mut dual_features, mut dual_sampler) = (None, None);
         for (key, value) in entries {
             let line = line_of(&key.referenced);
             let k = key.value.as_str();
@@ -615,14 +676,19 @@ impl LocalizationParams {
                     p.estimate = f.choice(&[("cluster", EstimateKind::Cluster), ("mean", EstimateKind::Mean)])?
                 }
                 "dual_features" => {
-                    p.dual_features = f.choice(&[
+                    dual_features = Some(f.choice(&[
+                        ("quantile", DualFeatures::Quantile),
                         ("article", DualFeatures::Article),
                         ("robust", DualFeatures::Robust),
                         ("rich", DualFeatures::Rich),
-                    ])?
+                    ])?)
                 }
                 "dual_sampler" => {
-                    p.dual_sampler = f.choice(&[("grid", DualSamplerKind::Grid), ("pool", DualSamplerKind::Pool)])?
+                    dual_sampler = Some(f.choice(&[
+                        ("neighbour", DualSamplerKind::Neighbour),
+                        ("grid", DualSamplerKind::Grid),
+                        ("pool", DualSamplerKind::Pool),
+                    ])?)
                 }
                 "dual_training_scans" => p.dual_training_scans = f.count()?,
                 "dual_beams" => p.dual_beams = f.count()?,
@@ -667,6 +733,14 @@ impl LocalizationParams {
                 });
             }
             _ => {}
+        }
+        // One of the two dual-sampler keys picks the other's default; both given must go together (validate).
+        let p = &mut out.params;
+        match (dual_sampler, dual_features) {
+            (Some(s), Some(f)) => (p.dual_sampler, p.dual_features) = (s, f),
+            (Some(s), None) => (p.dual_sampler, p.dual_features) = (s, s.default_features()),
+            (None, Some(f)) => (p.dual_sampler, p.dual_features) = (f.default_sampler(), f),
+            (None, None) => {}
         }
         out.params.validate().map_err(|e| out.locate(e))?;
         Ok(out)
@@ -830,6 +904,28 @@ impl LocalizationParams {
         }
         if self.dual_beams < 2 {
             return Err(range("dual_beams", self.dual_beams as f64, ">= 2"));
+        }
+        if !self.dual_sampler.reads(self.dual_features) {
+            let (sampler, features) = (self.dual_sampler.name(), self.dual_features.name());
+            let advice = if self.dual_sampler == DualSamplerKind::Neighbour {
+                format!(
+                    "`dual_sampler: neighbour` reads the quantile features; use `dual_features: quantile`, or \
+                     `dual_sampler: grid` or `pool` with the {features} features"
+                )
+            } else {
+                format!(
+                    "the quantile features are the neighbour sampler's; use `dual_sampler: neighbour`, or \
+                     `dual_features: article`, `robust` or `rich` with the {sampler} sampler"
+                )
+            };
+            return Err(ParamsError {
+                file: String::new(),
+                line: None,
+                key: Some("dual_features".into()),
+                kind: ParamsErrorKind::Conflict(format!(
+                    "`dual_features: {features}` does not go with `dual_sampler: {sampler}`: {advice}"
+                )),
+            });
         }
         // Combinations the filter checks (e.g. Augmented MCL's 0 < α_slow < α_fast).
         self.filter_params().validate().map_err(|e| match e {
@@ -1007,5 +1103,41 @@ mod tests {
         let lf = f.params.likelihood_field(81.83);
         assert_eq!((lf.z_hit, lf.z_rand, lf.z_max), (0.5, 0.5, 0.0));
         assert_eq!(LocalizationParams::parse("", "p").unwrap().params, LocalizationParams::default());
+    }
+
+    #[test]
+    fn one_dual_key_picks_the_other_and_impossible_pairs_are_refused() {
+        let pair = |text: &str| {
+            let p = LocalizationParams::parse(text, "p.yaml").unwrap().params;
+            (p.dual_sampler, p.dual_features)
+        };
+        use DualFeatures as F;
+        use DualSamplerKind as S;
+        assert_eq!(pair(""), (S::Neighbour, F::Quantile));
+        assert_eq!(pair("dual_sampler: grid\n"), (S::Grid, F::Robust));
+        assert_eq!(pair("dual_sampler: pool\n"), (S::Pool, F::Robust));
+        assert_eq!(pair("dual_sampler: neighbour\n"), (S::Neighbour, F::Quantile));
+        assert_eq!(pair("dual_features: article\n"), (S::Pool, F::Article));
+        assert_eq!(pair("dual_features: quantile\n"), (S::Neighbour, F::Quantile));
+        assert_eq!(pair("dual_sampler: grid\ndual_features: rich\n"), (S::Grid, F::Rich));
+        // Both given and not going together: the error names the file, the features' line and both keys.
+        let e = err("particles: 100\ndual_features: article\ndual_sampler: neighbour\n");
+        assert_eq!((e.line, e.key.as_deref()), (Some(2), Some("dual_features")), "{e}");
+        assert!(matches!(e.kind, ParamsErrorKind::Conflict(_)), "{e}");
+        let text = e.to_string();
+        assert!(text.starts_with("p.yaml:2: parameter 'dual_features': "), "{text}");
+        assert!(text.contains("`dual_features: article` does not go with `dual_sampler: neighbour`"), "{text}");
+        assert!(text.contains("dual_features: quantile"), "{text}");
+        let e = err("dual_sampler: pool\ndual_features: quantile\n");
+        assert_eq!((e.line, e.key.as_deref()), (Some(2), Some("dual_features")), "{e}");
+        assert!(e.to_string().contains("dual_sampler: neighbour"), "{e}");
+        // Parameters built in code are checked alike.
+        let p = LocalizationParams { dual_sampler: S::Grid, ..LocalizationParams::default() };
+        assert!(matches!(p.validate().unwrap_err().kind, ParamsErrorKind::Conflict(_)));
+        // Misspelt choices list every name.
+        let e = err("dual_sampler: neighbor\n");
+        assert!(e.to_string().contains("neighbour, grid, pool"), "{e}");
+        let e = err("dual_features: quantiles\n");
+        assert!(e.to_string().contains("quantile, article, robust, rich"), "{e}");
     }
 }

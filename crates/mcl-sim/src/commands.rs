@@ -11,10 +11,12 @@ use mcl_harness::progress::Progress;
 use mcl_localizer::dual::{DualTraining, RealDual};
 use mcl_localizer::evaluate::{EvalReport, EvalSettings, Frames, evaluate_trajectory};
 use mcl_localizer::inputs::{FrameSpec, InitSpec, LogFormat, first_pose, read_log, read_map, read_reference};
+use mcl_localizer::laser::ScanConversion;
 use mcl_localizer::localize::{Init, Localizer, RunObserver, RunOptions, UpdateView};
 use mcl_localizer::mapping::{MappingConfig, build_map};
-use mcl_localizer::params::{LocalizationParams, ParamsFile};
+use mcl_localizer::params::{DualSamplerKind, LocalizationParams, ParamsFile};
 use mcl_logs::{RpeDelta, Trajectory, read_relations_file, read_trajectory_file, write_trajectory};
+use mcl_sensors::ScanGeometry;
 use std::path::{Path, PathBuf};
 
 /// Prints a line to standard output like `println!`, but a closed pipe (`mcl ... | head`) is not an error.
@@ -89,7 +91,8 @@ pub struct LocalizeArgs {
     #[arg(long, default_value_t = 800)]
     pub render_size: u32,
     /// Learned dual sampler file (from `mcl tree`) for dual, mixture and sensor-resetting; without it one is
-    /// trained for the map (dual_training_scans of the parameters)
+    /// trained for the map and the log's laser (dual_sampler, dual_features, dual_training_scans and dual_beams of
+    /// the parameters; by default the neighbour sampler on quantile features)
     #[arg(long)]
     pub tree: Option<PathBuf>,
     /// Seed of the filter's random stream
@@ -146,15 +149,16 @@ fn dual_for(
     tree: Option<&Path>,
     map: &mcl_geometry::OccupancyGrid,
     params: &LocalizationParams,
-    laser_pose: Pose2,
-    max_range: f64,
+    laser: ScanGeometry,
+    log_max_range: f64,
     quiet: bool,
 ) -> Result<RealDual> {
-    let training = DualTraining::of(params, laser_pose, max_range, 0);
+    let training = DualTraining::of(params, laser, log_max_range, 0);
     match tree {
         Some(path) => RealDual::load(path, map, &training).map_err(|e| {
             anyhow!(
-                "{}: {e} (train it for this map and these parameters with `mcl tree --map ... --params ... --out {}`)",
+                "{}: {e} (train it for this map, this log's laser and these parameters with `mcl tree --map ... \
+                 --params ... --log ... --out {}`)",
                 path.display(),
                 path.display()
             )
@@ -188,12 +192,11 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     let (log, _) = read_log_noting(&args.log, args.format)?;
     let first_scan = log.scans().next().ok_or_else(|| anyhow!("{}: no scans", args.log.display()))?;
     let max_range = first_scan.max_range;
-    let laser_pose = params.laser_pose.unwrap_or(first_scan.laser_pose_in_robot);
     let localizer = Localizer::new(&params, &map.grid, max_range).map_err(|e| anyhow!("{}", pfile.locate(e)))?;
     let (init, start_time) = resolve_init(args, &params)?;
     let dual = if localizer.needs_dual() {
-        let range = params.max_range_for(max_range);
-        Some(dual_for(args.tree.as_deref(), &map.grid, &params, laser_pose, range, args.quiet)?)
+        let laser = localizer.conversion().geometry(first_scan);
+        Some(dual_for(args.tree.as_deref(), &map.grid, &params, laser, max_range, args.quiet)?)
     } else {
         None
     };
@@ -484,9 +487,13 @@ pub fn map(args: &MapArgs) -> Result<()> {
 #[command(
     about = "Train, save and inspect the learned dual sampler of a map and a laser",
     long_about = "Train the learned dual sampler of the article's §5 for a map and a laser: poses uniform over the \
-                  free space, a scan simulated at each with the beam model, and a sampler of poses given the scan's \
-                  features; save it with the fingerprints of the map and of the configuration. With --inspect, \
-                  print what a saved sampler file holds.\n\n\
+                  free space, a scan simulated at each, and a sampler of poses given the scan's features; save it \
+                  with the fingerprints of the map and of the configuration. With --inspect, print what a saved \
+                  sampler file holds.\n\n\
+                  Samplers (`dual_sampler` in --params): `neighbour` (the default) answers a scan with boxes around \
+                  the poses of the training scans whose quantile features are nearest; its training scans have the \
+                  beams of the log's laser, so --log is needed. `grid` and `pool` use the article's, the robust or \
+                  the rich features (`dual_features: article|robust|rich`) on scans of the beam model.\n\n\
                   Examples:\n  mcl tree --map csail.yaml --params params.yaml --log mit-csail.clf --out csail.tree\n  \
                   mcl tree --inspect csail.tree --map csail.yaml"
 )]
@@ -494,12 +501,14 @@ pub struct TreeArgs {
     /// The map
     #[arg(long, required_unless_present = "inspect")]
     pub map: Option<PathBuf>,
-    /// Parameter file (sensor: sigma_hit, lambda_short, z_* when they form a beam mixture, laser_max_range;
-    /// dual_features, dual_sampler, dual_training_scans, dual_beams)
+    /// Parameter file (dual_sampler: neighbour|grid|pool, dual_features: quantile|article|robust|rich,
+    /// dual_training_scans, dual_beams, laser_max_range, laser_pose; for grid and pool also sigma_hit, lambda_short
+    /// and z_* when they form a beam mixture)
     #[arg(long)]
     pub params: Option<PathBuf>,
-    /// A log of the robot, to take the laser's mounting and maximum range from [default: laser at the robot's
-    /// centre, maximum range from the parameters or 81.83 m]
+    /// A log of the robot, to take the laser's beams, mounting and maximum range from (needed by the neighbour
+    /// sampler) [grid and pool without it: laser at the robot's centre, maximum range from the parameters or
+    /// 81.83 m]
     #[arg(long)]
     pub log: Option<PathBuf>,
     /// Where to write the sampler
@@ -526,27 +535,40 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
     }
     params.validate().map_err(|e| anyhow!("{}", pfile.locate(e)))?;
     let map = read_map(map_path)?;
-    let (laser_pose, log_max) = match &args.log {
+    let (laser, log_max) = match &args.log {
         Some(p) => {
             let (log, _) = read_log_noting(p, None)?;
             let s = log.scans().next().ok_or_else(|| anyhow!("{}: no scans", p.display()))?;
-            (params.laser_pose.unwrap_or(s.laser_pose_in_robot), s.max_range)
+            (ScanConversion::of(&params).geometry(s), s.max_range)
         }
-        None => (params.laser_pose.unwrap_or(Pose2::IDENTITY), mcl_logs::DEFAULT_MAX_RANGE),
+        None if params.dual_sampler == DualSamplerKind::Neighbour => bail!(
+            "--log is needed: `dual_sampler: neighbour` is trained for the beams of the log's laser (or choose \
+             `dual_sampler: grid` or `pool` in --params)"
+        ),
+        None => (
+            ScanGeometry::front_180(params.dual_beams).with_sensor(params.laser_pose.unwrap_or(Pose2::IDENTITY)),
+            mcl_logs::DEFAULT_MAX_RANGE,
+        ),
     };
-    let training = DualTraining::of(&params, laser_pose, params.max_range_for(log_max), 0);
+    let training = DualTraining::of(&params, laser, log_max, 0);
     eprintln!("training on {} synthetic scans of {} beams ...", training.scans, training.beams);
+    let t0 = std::time::Instant::now();
     let (dual, report) = RealDual::train(&map.grid, &training)?;
+    let train_s = t0.elapsed().as_secs_f64();
     dual.save(out, &map.grid)?;
+    let file_mb = std::fs::metadata(out).map(|m| m.len() as f64 / 1e6).unwrap_or(f64::NAN);
     say!(
-        "trained a {:?} sampler with {:?} features on {} scans: simulation {:.1} s, build {:.1} s, {:.1} MB; wrote {}",
-        training.sampler,
-        training.features,
+        "trained a {} sampler with {} features on {} scans in {:.1} s (simulation {:.1} s, build {:.1} s), {:.1} MB \
+         in memory; wrote {} ({:.1} MB)",
+        training.sampler.name(),
+        training.features.name(),
         report.scans,
+        train_s,
         report.simulate_s,
         report.build_s,
         report.memory_bytes as f64 / 1e6,
-        out.display()
+        out.display(),
+        file_mb
     );
     let fp = dual.fingerprints(&map.grid);
     say!("fingerprints: map {:016x}, training {:016x}", fp.map, fp.features);
@@ -555,7 +577,7 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
 
 fn inspect_tree(file: &Path, map: Option<&Path>) -> Result<()> {
     use mcl_density_tree::persist::read_header;
-    use mcl_density_tree::{LearnedSampler, PoolSampler, load_sampler};
+    use mcl_density_tree::{LearnedSampler, NeighbourSampler, PoolSampler, load_sampler};
     let open = || -> Result<std::io::BufReader<std::fs::File>> {
         Ok(std::io::BufReader::new(
             std::fs::File::open(file).with_context(|| format!("{}: cannot open", file.display()))?,
@@ -588,6 +610,28 @@ fn inspect_tree(file: &Path, map: Option<&Path>) -> Result<()> {
             say!("sampler             nearest-neighbour pools of {} tuples", s.config().pool_size);
             say!("features            {}", s.config().feature_dim);
             say!("training tuples     {} ({:?})", s.len(), s.input());
+            say!("memory              {:.1} MB", s.memory_bytes() as f64 / 1e6);
+        }
+        3 => {
+            let s: NeighbourSampler = load_sampler(open()?, fp).map_err(|e| anyhow!("{}: {e}", file.display()))?;
+            let c = s.config();
+            let boxes: Vec<String> = c
+                .scales
+                .iter()
+                .map(|b| format!("{} nearest, ±{} m ±{:.0}°", b.neighbours, b.half_width, b.half_heading.to_degrees()))
+                .collect();
+            say!("sampler             boxes around the nearest training scans ({})", boxes.join("; "));
+            say!("features            {} (rank-normalised, each capped at {} in rank)", c.feature_dim, c.feature_cap);
+            let n = s.input();
+            say!(
+                "training tuples     {} of {} offered (dropped: {} non-finite, {} with a bad weight, {} outside the \
+                 free space once rounded to the stored pose steps)",
+                s.len(),
+                n.accepted + n.non_finite + n.bad_weight + n.outside_bounds,
+                n.non_finite,
+                n.bad_weight,
+                n.outside_bounds
+            );
             say!("memory              {:.1} MB", s.memory_bytes() as f64 / 1e6);
         }
         k => bail!("{}: unknown sampler kind {k}", file.display()),

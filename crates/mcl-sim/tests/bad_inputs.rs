@@ -171,12 +171,40 @@ fn the_valid_companions_work_with_every_command() {
     std::fs::create_dir_all(&dir).unwrap();
     let out_traj = dir.join("out.traj").display().to_string();
     let tree = dir.join("good.tree").display().to_string();
+    // The default sampler (the neighbour sampler) with the same small training as good-dual.yaml.
+    let neighbour_params = dir.join("neighbour.yaml");
+    std::fs::write(&neighbour_params, "algorithm: mixture\nparticles: 200\ndual_training_scans: 100\n").unwrap();
+    let neighbour_params = neighbour_params.display().to_string();
+    let neighbour_tree = dir.join("good-neighbour.tree").display().to_string();
     let runs: Vec<Vec<&str>> = vec![
         vec!["localize", "--log", "good.clf", "--map", "good.yaml", "--quiet", "--out", &out_traj],
         vec!["evaluate", "--estimate", "good.traj", "--reference", "good.traj"],
         vec!["tree", "--map", "good.yaml", "--params", "good-dual.yaml", "--log", "good.clf", "--out", &tree],
         vec!["tree", "--inspect", &tree, "--map", "good.yaml"],
         vec!["localize", "--log", "good.clf", "--map", "good.yaml", "--params", "good-dual.yaml", "--tree", &tree],
+        vec![
+            "tree",
+            "--map",
+            "good.yaml",
+            "--params",
+            &neighbour_params,
+            "--log",
+            "good.clf",
+            "--out",
+            &neighbour_tree,
+        ],
+        vec!["tree", "--inspect", &neighbour_tree, "--map", "good.yaml"],
+        vec![
+            "localize",
+            "--log",
+            "good.clf",
+            "--map",
+            "good.yaml",
+            "--params",
+            &neighbour_params,
+            "--tree",
+            &neighbour_tree,
+        ],
     ];
     for args in runs {
         let out = mcl(&args);

@@ -178,6 +178,12 @@ fn bad_trajectories_and_references_name_the_file_and_line() {
     std::fs::write(&bad_tree, b"not a tree").unwrap();
     let err = fails(&["tree", "--inspect", &bad_tree.display().to_string()]);
     assert!(err.contains("x.tree"), "{err}");
+    // The neighbour sampler (the default) is trained for a log's laser: without --log, `mcl tree` says so.
+    let out_tree = dir.join("n.tree").display().to_string();
+    let map = fixtures().join("maps/csail.yaml").display().to_string();
+    let err = fails(&["tree", "--map", &map, "--out", &out_tree]);
+    assert!(err.contains("--log") && err.contains("dual_sampler: neighbour"), "{err}");
+    assert!(!std::path::Path::new(&out_tree).exists(), "nothing is written");
 }
 
 #[test]

@@ -10,12 +10,13 @@ use mcl_geometry::{OccupancyGrid, Pose2};
 use mcl_harness::runner::Point;
 use mcl_localizer::dual::{DualTraining, RealDual, TrainingReport};
 use mcl_localizer::inputs::{first_pose, read_log, read_map, read_reference};
-use mcl_localizer::laser::final_fit;
+use mcl_localizer::laser::{ScanConversion, final_fit};
 use mcl_localizer::localize::RunOutput;
 use mcl_localizer::localize::{Localizer, RunOptions};
 use mcl_localizer::mapping::{MappingConfig, MappingReport, build_map};
 use mcl_localizer::params::LocalizationParams;
 use mcl_logs::{Log, Relation, Trajectory, read_relations_file};
+use mcl_sensors::ScanGeometry;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -36,6 +37,8 @@ pub struct Prepared {
     pub relations: Option<Vec<Relation>>,
     /// The log's maximum range, metres.
     pub max_range: f64,
+    /// The log's laser (beams and mounting), from its first scan.
+    pub laser: ScanGeometry,
     /// The laser's mounting from the log.
     pub laser_pose: Pose2,
 }
@@ -71,7 +74,8 @@ impl Prepared {
         };
         let first = log.scans().next().ok_or_else(|| anyhow!("{}: no scans", dataset.log.display()))?;
         let (max_range, laser_pose) = (first.max_range, first.laser_pose_in_robot);
-        Ok(Self { dataset: dataset.clone(), log, map, mapping, reference, relations, max_range, laser_pose })
+        let laser = ScanConversion { laser_pose: None, min_range: None }.geometry(first);
+        Ok(Self { dataset: dataset.clone(), log, map, mapping, reference, relations, max_range, laser, laser_pose })
     }
 
     /// The time and pose of the first reference pose that falls within the log (the start of tracking runs).
@@ -90,7 +94,7 @@ impl Prepared {
         params: &LocalizationParams,
         cache_dir: &Path,
     ) -> Result<(RealDual, DualTraining, TrainingReport)> {
-        let training = DualTraining::of(params, self.laser_pose, params.max_range_for(self.max_range), 0x7472_6565);
+        let training = DualTraining::of(params, self.laser, self.max_range, 0x7472_6565);
         let path = cache_dir.join(format!("{}-{:016x}.tree", self.dataset.name, training.fingerprint()));
         let (dual, report) = RealDual::load_or_train(&path, &self.map, &training)
             .with_context(|| format!("the learned dual sampler of {}", self.dataset.name))?;
@@ -167,9 +171,9 @@ impl RealData {
                 };
                 let _ = writeln!(
                     training_notes,
-                    "- `{name}`: {:?} sampler, {:?} features on {} beams, {} synthetic scans ({origin}), {:.1} MB",
-                    training.sampler,
-                    training.features,
+                    "- `{name}`: {} sampler, {} features on {} beams, {} synthetic scans ({origin}), {:.1} MB",
+                    training.sampler.name(),
+                    training.features.name(),
                     training.beams,
                     training.scans,
                     report.memory_bytes as f64 / 1e6
