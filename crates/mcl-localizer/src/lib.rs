@@ -7,7 +7,8 @@
 //!   trajectories, frame transforms, initial poses.
 //! - [`laser`]: a log's scans as the sensor models read them, the laser model the parameters choose (beam model
 //!   or likelihood field), and the scan-to-map fit that judges a pose without ground truth.
-//! - [`dual`]: training, saving and loading the learned dual sampler of a map (the article's §5).
+//! - [`dual`]: training, saving and loading the learned dual sampler of a map (the article's §5): by default the
+//!   nearest-neighbour sampler trained for the log's laser, or a feature-grid or pool sampler.
 //! - [`localize`]: the replay loop, updating the filter as nav2_amcl does (after `update_min_d` metres or
 //!   `update_min_a` radians), with optional injected odometry errors; progress and every update reach a
 //!   [`localize::RunObserver`].
