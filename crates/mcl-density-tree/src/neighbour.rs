@@ -373,7 +373,7 @@ struct NeighbourSamplerData {
 impl TryFrom<NeighbourSamplerData> for NeighbourSampler {
     type Error = LearnedError;
 
-    fn try_from(d: NeighbourSamplerData) -> Result<Self, LearnedError> {
+    fn try_from(mut d: NeighbourSamplerData) -> Result<Self, LearnedError> {
         let corrupt = LearnedError::Corrupt;
         d.config.validate()?;
         let dim = d.config.feature_dim;
@@ -411,6 +411,11 @@ impl TryFrom<NeighbourSamplerData> for NeighbourSampler {
             return Err(corrupt("a training pose lies outside the free space"));
         }
         let cap = d.config.cap_steps();
+        // Decoding grows the arrays by doubling: keep what a built sampler holds.
+        d.ranks.shrink_to_fit();
+        d.poses.shrink_to_fit();
+        d.weights.shrink_to_fit();
+        d.table.knots.shrink_to_fit();
         Ok(NeighbourSampler {
             config: d.config,
             support: d.support,

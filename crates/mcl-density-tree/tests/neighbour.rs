@@ -379,6 +379,28 @@ fn round_trip_gives_an_identical_sampler() {
 }
 
 #[test]
+fn a_loaded_sampler_holds_no_more_memory_than_the_built_one() {
+    // Arrays of more than a mebibyte, which decoding grows by doubling.
+    let free = room();
+    let mut b = NeighbourSamplerBuilder::new(NeighbourSamplerConfig::new(16, 10), free.clone()).unwrap();
+    let mut rng = Rng::seed_from_u64(4);
+    for _ in 0..80_000 {
+        let [x, y] = free.sample(&mut rng);
+        let features: Vec<f64> = (0..16).map(|_| rng.random::<f64>()).collect();
+        b.add(&features, Pose2::new(x, y, 0.0), 1.0).unwrap();
+    }
+    let s = b.build().unwrap();
+    let back = load(&bytes_of(&s), FP).unwrap();
+    assert_eq!(back, s);
+    assert!(
+        back.memory_bytes() <= s.memory_bytes(),
+        "loaded {} bytes, built {}",
+        back.memory_bytes(),
+        s.memory_bytes()
+    );
+}
+
+#[test]
 fn stale_and_foreign_files_are_refused() {
     let bytes = bytes_of(&sampler(9, false));
     match load(&bytes, Fingerprints { map: 7, ..FP }) {
