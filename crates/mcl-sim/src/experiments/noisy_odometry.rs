@@ -21,6 +21,7 @@ use mcl_harness::runner::{Point, Results, point_hash};
 use mcl_harness::stats::{Summary, summarize};
 use mcl_localizer::dual::{DualTraining, RealDual};
 use mcl_localizer::inputs::read_log;
+use mcl_localizer::laser::ScanConversion;
 use mcl_localizer::localize::{Init, Localizer, OdometryErrors, RunOptions};
 use mcl_localizer::mapping::{MappingConfig, MappingReport, build_map};
 use mcl_logs::{ErrorStats, Log, fraction_of_time_within, longest_time_beyond, read_join_file};
@@ -187,8 +188,8 @@ impl Experiment for NoisyOdometry {
                     .map_err(|e| anyhow!("{e}"))?;
                 if needs_dual {
                     let first = c.log.scans().next().ok_or_else(|| anyhow!("{name}: no scans"))?;
-                    let max_range = dual_params.max_range_for(first.max_range);
-                    let training = DualTraining::of(&dual_params, first.laser_pose_in_robot, max_range, 0x7472_6565);
+                    let laser = ScanConversion { laser_pose: None, min_range: None }.geometry(first);
+                    let training = DualTraining::of(&dual_params, laser, first.max_range, 0x7472_6565);
                     let path = cache.join(format!("noisy-{}-{:016x}.tree", c.map, training.fingerprint()));
                     eprintln!("{}: learned dual sampler for {} ({training_scans} synthetic scans)", Self::NAME, c.map);
                     let (dual, _) = RealDual::load_or_train(&path, &grid, &training)?;
