@@ -81,7 +81,7 @@ fn embedded_fingerprint() -> u64 {
 /// Writes the embedded data folder into `dir` (decompressing the files that were not gzip in the repository) and
 /// returns it; a folder already complete is reused. Files are written atomically and the folder is marked complete
 /// last, so an interrupted write is redone.
-fn materialize(dir: &Path) -> Result<PathBuf> {
+pub fn materialize(dir: &Path) -> Result<PathBuf> {
     if embedded::FILES.is_empty() {
         bail!(
             "this build of mcl carries no data (it was built without the repository's data/ folder): pass --data DIR \
@@ -227,34 +227,4 @@ pub fn dataset(name: &str, data: &Path, quick: bool) -> Result<Dataset> {
         }
         other => bail!("unknown dataset `{other}` (expected csail, intel, wean1, wean2, wean3 or wean4)"),
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_embedded_data_holds_every_dataset_full_and_quick() {
-        assert!(!embedded::FILES.is_empty(), "the program is built with the repository's data");
-        let dir = std::env::temp_dir().join(format!("mcl-sim-embedded-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let data = materialize(&dir).unwrap();
-        for name in ["csail", "intel", "wean1", "wean2", "wean3", "wean4"] {
-            dataset(name, &data, false).unwrap().check().unwrap();
-        }
-        for name in ["csail", "intel", "wean1"] {
-            dataset(name, &data, true).unwrap().check().unwrap();
-        }
-        // Files the repository keeps compressed stay compressed; the others are written as they were.
-        assert!(data.join("mit_csail/mit-csail.clf.gz").exists() && data.join("maps/csail.pgm").exists());
-        let yaml = std::fs::read_to_string(data.join("maps/csail.yaml")).unwrap();
-        assert!(yaml.contains("image: csail.pgm"), "{yaml}");
-        // A second call reuses the folder.
-        assert_eq!(materialize(&dir).unwrap(), data);
-        assert!(dataset("wean2", &data, true).is_err());
-        assert!(dataset("mars", &data, false).is_err());
-        let missing = dataset("csail", Path::new("/nonexistent"), false).unwrap();
-        assert!(missing.check().unwrap_err().to_string().contains("--data"));
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
 }
