@@ -1,6 +1,6 @@
 //! The largest weight of a dual sample after a step, read from the filter's set: on the toy system with the
 //! particles far from where the reading puts the robot, the dual samples are exactly the last `n_dual` slots (they
-//! lie at the reading, the regular samples at the prediction) and carry the weight.
+//! lie at the reading, the regular samples at the prediction) and carry their capped share of the weight.
 
 use mcl_filter::toy::{ToyDual, ToyMotion, ToySensor};
 use mcl_filter::{Algorithm, FilterParams, ParticleFilter, PoseBox, Recovery, StepContext, UniformBox};
@@ -39,10 +39,13 @@ fn the_dual_samples_are_the_last_slots_and_their_weight_is_read() {
             assert!(near_prediction, "regular slot {i} is at {p:?}");
         }
     }
-    // The dual samples carry all the weight (the regular ones are 4 m, 40 standard deviations, off).
+    // The dual samples would carry all the weight (the regular ones are 4 m, 40 standard deviations, off), but their
+    // prior is the belief tree's floor alone, so the filter's floor rule (`dual_share: cap-floor`) leaves them
+    // exactly their share of the slots.
     let w: Vec<f64> = set.log_weights().iter().map(|l| l.exp()).collect();
     let tail: f64 = w[n - report.n_dual..].iter().sum();
-    assert!((tail - 1.0).abs() < 1e-9, "dual share {tail}");
+    let share = report.n_dual as f64 / n as f64;
+    assert!((tail - share).abs() < 1e-9, "dual share {tail}, slots {share}");
     let largest = largest_dual_weight(set, &report).unwrap();
     assert_eq!(largest, w[n - report.n_dual..].iter().copied().fold(0.0, f64::max));
     // Many dual samples share it: none alone has half.
