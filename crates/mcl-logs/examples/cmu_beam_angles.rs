@@ -13,7 +13,7 @@
 //!    need the same correction.
 //!
 //! Run: `cargo run -p mcl-logs --release --example cmu_beam_angles [DATA_DIR [MIN_TRAVEL_M]]` (defaults
-//! `../shared/data` and 1.5 m).
+//! the repository's `data/` and 1.5 m).
 
 use mcl_logs::{CmuConfig, LaserScan, read_cmu_file};
 use std::f64::consts::PI;
@@ -73,11 +73,14 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let dir = std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| PathBuf::from("../shared/data"));
+    let dir = std::env::args()
+        .nth(1)
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data")));
     let min_travel: f64 = std::env::args().nth(2).and_then(|v| v.parse().ok()).unwrap_or(1.5);
     let mut scans = Vec::new();
     for i in 1..=4 {
-        let path = dir.join(format!("cmu_wean_hall/robotdata{i}.log"));
+        let path = dir.join(format!("cmu_wean_hall/robotdata{i}.log.gz"));
         let config = CmuConfig { angle_min: -PI / 2.0, angle_increment: PI / 180.0, ..CmuConfig::default() };
         let log = match read_cmu_file(&path, &config) {
             Ok(log) => log,

@@ -1,4 +1,4 @@
-//! Paths shared by the integration tests: the fixtures in the repository and the full data folder beside it.
+//! Paths shared by the integration tests: the fixtures and the data folder of the repository.
 
 #![allow(dead_code)]
 
@@ -9,13 +9,14 @@ pub fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/logs").join(name)
 }
 
-/// A file of the full data folder (`$MCL_DATA_DIR`, else `../shared/data` beside the workspace), or `None` with a
-/// printed note when it is not there: the full logs are not part of the repository.
+/// A file of the data folder (`$MCL_DATA_DIR`, else the repository's `data/`), as it is or gzip-compressed
+/// (`NAME.gz`), or `None` with a printed note when neither is there.
 pub fn data_file(relative: &str) -> Option<PathBuf> {
     let root = std::env::var_os("MCL_DATA_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    let path = root.join(relative);
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data"));
+    let plain = root.join(relative);
+    let path = if plain.is_file() { plain } else { root.join(format!("{relative}.gz")) };
     if path.is_file() {
         Some(path)
     } else {
