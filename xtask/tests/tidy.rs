@@ -144,7 +144,14 @@ fn no_file_names_a_machine_path_or_an_outside_specification() {
         files.push(root.join(f));
     }
     // Spelt in pieces so that this file does not name what it looks for.
-    let machine = [["/wo", "rk/"].concat(), ["/ho", "me/"].concat(), ["/Us", "ers/"].concat(), ["C:", "\\"].concat()];
+    // Absolute machine paths, and the folder outside the repository the data was once read from.
+    let machine = [
+        ["/wo", "rk/"].concat(),
+        ["/ho", "me/"].concat(),
+        ["/Us", "ers/"].concat(),
+        ["C:", "\\"].concat(),
+        ["../sha", "red"].concat(),
+    ];
     let spec = ["SP", "EC §"].concat();
     let mut bad = Vec::new();
     for f in &files {
