@@ -177,6 +177,53 @@ impl EvalReport {
     }
 }
 
+/// A group of end poses of global localisation runs that agree (see [`best_fitting_cluster`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PoseCluster {
+    /// The pose of the cluster's best-fitting member, which the others are within reach of.
+    pub leader: Pose2,
+    /// Mean scan fit of the members.
+    pub mean_fit: f64,
+    /// Indices of the members in the input.
+    pub members: Vec<usize>,
+}
+
+/// Where runs without a reference should end: the end poses `(pose, scan fit)` of many runs are grouped, each pose
+/// (best fit first) joining the first group whose leading pose is within `radius` metres and `max_heading` radians,
+/// else leading a new group; the group where the most runs end with a fit of at least `good_fit` is returned (ties:
+/// the higher mean fit). A scan-fit threshold alone passes runs that end at a wrong pose that happens to fit (a
+/// cluttered room, a corridor's twin); many independent runs ending at one well-fitting place is stronger evidence of
+/// the true pose, though not proof (runs that share a bias agree too). `None` when no run reaches `good_fit`.
+pub fn best_fitting_cluster(
+    ends: &[(Pose2, f64)],
+    radius: f64,
+    max_heading: f64,
+    good_fit: f64,
+) -> Option<PoseCluster> {
+    let mut order: Vec<usize> = (0..ends.len()).filter(|&i| ends[i].1.is_finite()).collect();
+    order.sort_by(|&a, &b| ends[b].1.total_cmp(&ends[a].1).then(a.cmp(&b)));
+    let mut clusters: Vec<PoseCluster> = Vec::new();
+    for i in order {
+        let (pose, fit) = ends[i];
+        let near = |c: &&mut PoseCluster| {
+            c.leader.distance(&pose) <= radius
+                && mcl_geometry::wrap_angle(c.leader.theta - pose.theta).abs() <= max_heading
+        };
+        match clusters.iter_mut().find(|c| near(c)) {
+            Some(c) => {
+                let n = c.members.len() as f64;
+                c.mean_fit = (c.mean_fit * n + fit) / (n + 1.0);
+                c.members.push(i);
+            }
+            None => clusters.push(PoseCluster { leader: pose, mean_fit: fit, members: vec![i] }),
+        }
+    }
+    let good = |c: &PoseCluster| c.members.iter().filter(|&&i| ends[i].1 >= good_fit).count();
+    clusters.into_iter().filter(|c| good(c) > 0).max_by(|a, b| {
+        good(a).cmp(&good(b)).then(a.mean_fit.total_cmp(&b.mean_fit)).then(b.members[0].cmp(&a.members[0]))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -208,5 +255,37 @@ mod tests {
         assert!(r.evaluation.ate.position.max < 1e-9);
         assert!(r.relations.is_none() && r.relations_note.is_some());
         assert!(r.table().contains("ATE position RMSE"));
+    }
+
+    #[test]
+    fn the_best_fitting_cluster_is_where_most_runs_fit_well_with_one_heading() {
+        let p = Pose2::new;
+        let ends = [
+            (p(10.0, 5.0, 0.0), 0.92),
+            (p(10.3, 5.1, 0.1), 0.90),
+            (p(10.0, 5.0, 3.1), 0.95), // the same place turned around: another cluster
+            (p(30.0, 5.0, 0.0), 0.99), // the best fit, alone
+            (p(20.0, 5.0, 0.0), 0.85),
+            (p(20.2, 5.0, 0.0), 0.86),
+            (p(20.1, 4.9, 0.0), 0.84),
+            (p(20.1, 5.1, 0.0), 0.50),
+            (p(9.8, 4.9, -0.1), 0.91),
+            (p(0.0, 0.0, 0.0), f64::NAN),
+        ];
+        // Three good runs at (10, 5, 0°) and three at (20, 5, 0°): the higher mean fit decides.
+        let c = best_fitting_cluster(&ends, 1.0, 0.5, 0.8).unwrap();
+        assert_eq!(c.members, vec![0, 8, 1]);
+        assert!((c.mean_fit - 0.91).abs() < 1e-12);
+        assert_eq!(c.leader, ends[0].0);
+        // With a stricter threshold only the lone best run and the (10, 5) group qualify; the group has more.
+        assert_eq!(best_fitting_cluster(&ends, 1.0, 0.5, 0.905).unwrap().members, vec![0, 8, 1]);
+        assert_eq!(best_fitting_cluster(&ends, 1.0, 0.5, 0.93).unwrap().members, vec![3]);
+        assert_eq!(best_fitting_cluster(&ends, 1.0, 0.5, 0.999), None);
+        // Without a heading limit the turned-around run joins (and leads) the group.
+        assert_eq!(best_fitting_cluster(&ends, 1.0, 4.0, 0.8).unwrap().members, vec![2, 0, 8, 1]);
+        // The (20, 5) group with a fourth good run wins on numbers although its mean fit is lower.
+        let mut more = ends.to_vec();
+        more[7].1 = 0.81;
+        assert_eq!(best_fitting_cluster(&more, 1.0, 0.5, 0.8).unwrap().members, vec![5, 4, 6, 7]);
     }
 }

@@ -591,70 +591,9 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
 }
 
 fn inspect_tree(file: &Path, map: Option<&Path>) -> Result<()> {
-    use mcl_density_tree::persist::read_header;
-    use mcl_density_tree::{LearnedSampler, NeighbourSampler, PoolSampler, load_sampler};
-    let open = || -> Result<std::io::BufReader<std::fs::File>> {
-        Ok(std::io::BufReader::new(
-            std::fs::File::open(file).with_context(|| format!("{}: cannot open", file.display()))?,
-        ))
-    };
-    let (fp, kind) = read_header(open()?).map_err(|e| anyhow!("{}: {e}", file.display()))?;
-    let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0);
-    say!("file                {} ({:.1} MB)", file.display(), size as f64 / 1e6);
-    say!("map fingerprint     {:016x}", fp.map);
-    say!("training fingerprint {:016x}", fp.features);
-    match kind {
-        1 => {
-            let s: LearnedSampler = load_sampler(open()?, fp).map_err(|e| anyhow!("{}: {e}", file.display()))?;
-            let st = s.stats();
-            say!("sampler             feature grid with kd-trees (the article's §5)");
-            say!("features            {} (bins per feature {:?})", s.grid().dim(), st.bins);
-            say!("training tuples     {} accepted, {:?}", st.input.accepted, st.input);
-            say!(
-                "cells               {} total, {} with a tree, {} sparse, {} empty",
-                st.cells.cells_total,
-                st.cells.cells_with_tree,
-                st.cells.cells_sparse,
-                st.cells.cells_empty
-            );
-            say!("trees               {} ({} leaves, {} nodes)", st.trees, st.leaf_count, st.node_count);
-            say!("memory              {:.1} MB", st.memory_bytes as f64 / 1e6);
-        }
-        2 => {
-            let s: PoolSampler = load_sampler(open()?, fp).map_err(|e| anyhow!("{}: {e}", file.display()))?;
-            say!("sampler             nearest-neighbour pools of {} tuples", s.config().pool_size);
-            say!("features            {}", s.config().feature_dim);
-            say!("training tuples     {} ({:?})", s.len(), s.input());
-            say!("memory              {:.1} MB", s.memory_bytes() as f64 / 1e6);
-        }
-        3 => {
-            let s: NeighbourSampler = load_sampler(open()?, fp).map_err(|e| anyhow!("{}: {e}", file.display()))?;
-            let c = s.config();
-            let boxes: Vec<String> = c
-                .scales
-                .iter()
-                .map(|b| format!("{} nearest, ±{} m ±{:.0}°", b.neighbours, b.half_width, b.half_heading.to_degrees()))
-                .collect();
-            say!("sampler             boxes around the nearest training scans ({})", boxes.join("; "));
-            say!("features            {} (rank-normalised, each capped at {} in rank)", c.feature_dim, c.feature_cap);
-            let n = s.input();
-            say!(
-                "training tuples     {} of {} offered (dropped: {} non-finite, {} with a bad weight, {} outside the \
-                 free space once rounded to the stored pose steps)",
-                s.len(),
-                n.accepted + n.non_finite + n.bad_weight + n.outside_bounds,
-                n.non_finite,
-                n.bad_weight,
-                n.outside_bounds
-            );
-            say!("memory              {:.1} MB", s.memory_bytes() as f64 / 1e6);
-        }
-        k => bail!("{}: unknown sampler kind {k}", file.display()),
-    }
-    if let Some(m) = map {
-        let map = read_map(m)?;
-        let same = map.grid.fingerprint() == fp.map;
-        say!("made for {}       {}", m.display(), if same { "yes" } else { "no (another map)" });
+    let map = map.map(|m| read_map(m).map(|map| map.grid)).transpose()?;
+    for (label, value) in mcl_localizer::dual::describe_file(file, map.as_ref())? {
+        say!("{label:<20} {value}");
     }
     Ok(())
 }

@@ -99,7 +99,7 @@ fn real_global_quick() {
     let rows = check_files(
         "real-global",
         &dir,
-        &["dataset", "algorithm", "particles", "runs", "successes", "median_converge_s"],
+        &["dataset", "algorithm", "particles", "runs", "successes", "median_converge_s", "in_best_cluster"],
     );
     for ds in ["csail", "wean1"] {
         for alg in ["mcl", "mcl-random", "augmented", "mixture"] {
@@ -109,6 +109,16 @@ fn real_global_quick() {
             assert_eq!(value(&rows, ds, alg, "median_converge_s").is_finite(), s > 0.0, "{ds} {alg}");
         }
     }
+    // Wean has no reference: the runs that end at the place where most runs end with a good fit. Some run fits
+    // well (Mixture-MCL's do on this log), so the place exists; CSAIL, with a reference, has none.
+    let in_cluster: Vec<f64> = ["mcl", "mcl-random", "augmented", "mixture"]
+        .iter()
+        .map(|a| value(&rows, "wean1", a, "in_best_cluster"))
+        .collect();
+    assert!(in_cluster.iter().all(|n| (0.0..=2.0).contains(n)), "{in_cluster:?}");
+    assert!(in_cluster.iter().sum::<f64>() >= 1.0, "{in_cluster:?}");
+    let (d, c) = (col(&rows, "dataset"), col(&rows, "in_best_cluster"));
+    assert!(rows.iter().filter(|r| r[d] == "csail").all(|r| r[c].is_empty()));
     // Even on the 139 scans of the CSAIL fixture, Mixture-MCL localises from a uniform start.
     assert!(value(&rows, "csail", "mixture", "successes") >= 1.0);
     assert!(dir.join("real-global-wean.png").exists());

@@ -18,10 +18,12 @@ use super::real_data::{
 };
 use anyhow::Result;
 use mcl_filter::Algorithm;
+use mcl_geometry::Pose2;
 use mcl_harness::experiment::{Check, Csv, Experiment, Report, fmt};
 use mcl_harness::plot::{LineChart, Series};
-use mcl_harness::runner::Results;
-use mcl_harness::stats::median;
+use mcl_harness::runner::{Point, Results};
+use mcl_harness::stats::{median, summarize};
+use mcl_localizer::evaluate::{PoseCluster, best_fitting_cluster};
 use mcl_localizer::localize::{Init, RunOptions};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -42,6 +44,10 @@ const FIT_SCANS: usize = 10;
 /// A correction of the estimate beyond what odometry explains larger than this (metres) is a jump; a reference-free
 /// run has converged after its last jump.
 const JUMP_THRESHOLD: f64 = 0.5;
+/// End poses closer than this (metres, and [`CLUSTER_HEADING_DEG`]) are one place: converged runs at one place end
+/// within a few decimetres and degrees of each other, while distinct hypotheses along a corridor are metres apart.
+const CLUSTER_RADIUS: f64 = 1.0;
+const CLUSTER_HEADING_DEG: f64 = 30.0;
 
 /// What the runs depend on.
 #[derive(Clone, Debug, Serialize)]
@@ -74,6 +80,8 @@ pub struct Record {
     pub updates: usize,
     /// Milliseconds per filter update.
     pub update_ms: f64,
+    /// The estimate at the end of the log.
+    pub final_pose: Pose2,
 }
 
 /// The global localisation experiment.
@@ -162,18 +170,20 @@ impl Experiment for RealGlobal {
             }
         };
         let update_ms = 1e3 * out.filter_seconds / out.n_updates.max(1) as f64;
-        Ok(Record { success, converge_s, final_error_m, final_fit, updates: out.n_updates, update_ms })
+        let final_pose = out.trajectory.points.last().map(|p| p.pose).unwrap_or(Pose2::IDENTITY);
+        Ok(Record { success, converge_s, final_error_m, final_fit, updates: out.n_updates, update_ms, final_pose })
     }
 
     fn report(&self, results: &Results<RealPoint, Record>, out: &mut Report) -> Result<()> {
-        let rows: Vec<Row> = results.iter().map(|(p, runs)| Row::of(p, runs)).collect();
+        let clusters = best_clusters(results);
+        let rows: Vec<Row> = results.iter().map(|(p, runs)| Row::of(p, runs, clusters.get(&p.dataset))).collect();
         out.csv(None, &csv(&rows))?;
         for wean in [false, true] {
             if let Some(chart) = convergence_chart(results, wean) {
                 out.figure(wean.then_some("wean"), &chart, (900, 600))?;
             }
         }
-        out.summary(&self.markdown(&rows));
+        out.summary(&self.markdown(&rows, &clusters));
         out.checks("Acceptance targets", &self.checks(&rows));
         Ok(())
     }
@@ -188,16 +198,41 @@ struct Row {
     mean_fit: f64,
     mean_error: f64,
     update_ms: f64,
+    /// Runs that end in their dataset's best-fitting cluster (datasets without a reference).
+    in_cluster: Option<usize>,
+}
+
+/// Per dataset without a reference, the best-fitting cluster of the end poses of all its runs (every algorithm and
+/// sample size), and how many runs of each point (by key) end in it.
+type Clusters = BTreeMap<String, (PoseCluster, BTreeMap<String, usize>)>;
+
+fn best_clusters(results: &Results<RealPoint, Record>) -> Clusters {
+    let mut by_dataset: BTreeMap<String, Vec<(String, Record)>> = BTreeMap::new();
+    for (p, runs) in results.iter().filter(|(p, _)| p.dataset.starts_with("wean")) {
+        by_dataset.entry(p.dataset.clone()).or_default().extend(runs.iter().map(|r| (p.key(), *r)));
+    }
+    let mut out = Clusters::new();
+    for (dataset, runs) in by_dataset {
+        let ends: Vec<(Pose2, f64)> =
+            runs.iter().map(|(_, r)| (r.final_pose, r.final_fit.unwrap_or(f64::NAN))).collect();
+        let heading = CLUSTER_HEADING_DEG.to_radians();
+        if let Some(c) = best_fitting_cluster(&ends, CLUSTER_RADIUS, heading, FIT_SUCCESS) {
+            let mut counts = BTreeMap::new();
+            c.members.iter().for_each(|&i| *counts.entry(runs[i].0.clone()).or_default() += 1);
+            out.insert(dataset, (c, counts));
+        }
+    }
+    out
 }
 
 /// The mean of the values that are there, NaN if none is.
 fn mean_of(values: impl Iterator<Item = Option<f64>>) -> f64 {
-    let v: Vec<f64> = values.flatten().filter(|x| x.is_finite()).collect();
-    if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+    summarize(&values.flatten().filter(|x| x.is_finite()).collect::<Vec<f64>>()).mean
 }
 
 impl Row {
-    fn of(point: &RealPoint, runs: &[Record]) -> Self {
+    fn of(point: &RealPoint, runs: &[Record], cluster: Option<&(PoseCluster, BTreeMap<String, usize>)>) -> Self {
+        let in_cluster = cluster.map(|(_, counts)| counts.get(&point.key()).copied().unwrap_or(0));
         let times: Vec<f64> = runs.iter().filter(|r| r.success).map(|r| r.converge_s.unwrap_or(f64::NAN)).collect();
         Row {
             point: point.clone(),
@@ -207,6 +242,7 @@ impl Row {
             mean_fit: mean_of(runs.iter().map(|r| r.final_fit)),
             mean_error: mean_of(runs.iter().map(|r| r.final_error_m)),
             update_ms: mean_of(runs.iter().map(|r| Some(r.update_ms))),
+            in_cluster,
         }
     }
 }
@@ -223,6 +259,7 @@ fn csv(rows: &[Row]) -> Csv {
         "mean_final_fit",
         "mean_final_error_m",
         "update_ms",
+        "in_best_cluster",
     ]);
     for r in rows {
         csv.row(&[
@@ -236,6 +273,7 @@ fn csv(rows: &[Row]) -> Csv {
             fmt(r.mean_fit, 3),
             fmt(r.mean_error, 3),
             fmt(r.update_ms, 3),
+            r.in_cluster.map(|n| n.to_string()).unwrap_or_default(),
         ]);
     }
     csv
@@ -310,7 +348,7 @@ impl RealGlobal {
         checks
     }
 
-    fn markdown(&self, rows: &[Row]) -> String {
+    fn markdown(&self, rows: &[Row], clusters: &Clusters) -> String {
         let runs = self.runs;
         let mut s = String::new();
         let _ = writeln!(s, "# real-global: global localisation on real logs\n");
@@ -327,27 +365,45 @@ impl RealGlobal {
              end within {:.0} cm of an occupied cell at the estimate; time to converge = the time of the last \
              correction of the estimate by more than {JUMP_THRESHOLD} m beyond what odometry explains (when the \
              filter committed to the pose it ends at). Medians are over the successful runs. {runs} runs per point \
-             (seeds).\n",
+             (seeds). Since a wrong pose can fit too, each Wean log also gets its best-fitting cluster: the end poses \
+             of all runs are grouped (within {CLUSTER_RADIUS} m and {CLUSTER_HEADING_DEG}°), the group where the \
+             most runs end with a fit meeting the criterion is taken as the true end pose (a consensus of all \
+             algorithms, not proof), and the table counts the runs that end in it.\n",
             100.0 * FIT_SUCCESS,
             100.0 * FIT_TOLERANCE
         );
         let _ = writeln!(
             s,
             "| dataset | algorithm | particles | successes | median time to converge [s] | mean final scan fit | ms \
-             per update |"
+             per update | in the best-fitting cluster |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
         for r in rows {
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} of {runs} | {} | {:.3} | {:.2} |",
+                "| {} | {} | {} | {} of {runs} | {} | {:.3} | {:.2} | {} |",
                 r.point.dataset,
                 r.point.algorithm.name(),
                 r.point.particles,
                 r.successes,
                 fmt(r.median_converge_s, 1),
                 r.mean_fit,
-                r.update_ms
+                r.update_ms,
+                r.in_cluster.map(|n| format!("{n} of {runs}")).unwrap_or_else(|| "–".into())
+            );
+        }
+        if !clusters.is_empty() {
+            s.push('\n');
+        }
+        for (dataset, (c, _)) in clusters {
+            let (p, n) = (c.leader, c.members.len());
+            let _ = writeln!(
+                s,
+                "- {dataset}: best-fitting cluster at ({:.2} m, {:.2} m, {:.0}°), {n} runs, mean fit {:.3}",
+                p.x,
+                p.y,
+                p.theta.to_degrees(),
+                c.mean_fit
             );
         }
         s
