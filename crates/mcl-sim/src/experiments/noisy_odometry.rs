@@ -347,8 +347,9 @@ fn tables(rows: &[Row]) -> (Csv, Csv) {
     (track, kidnap)
 }
 
-/// Per dataset and particle count: Mixture-MCL against MCL when tracking, against every other algorithm when
-/// kidnapped.
+/// Per dataset and particle count: Mixture-MCL against MCL when tracking, against every algorithm that is not a
+/// Mixture-MCL when kidnapped (approach 2, `mixture2`, is the same filter with another dual weight; the tables give
+/// both).
 fn checks(rows: &[Row]) -> Vec<Check> {
     let mut checks = Vec::new();
     for r in rows.iter().filter(|r| r.point.real.algorithm == Algorithm::Mixture) {
@@ -369,12 +370,18 @@ fn checks(rows: &[Row]) -> Vec<Check> {
                 holds: r.median_ate <= 1.05 * mcl.median_ate,
                 detail: format!("{:.4} m against {:.4} m", r.median_ate, mcl.median_ate),
             });
-        } else if let Some(best) = others.min_by(|a, b| a.over_2m.mean.total_cmp(&b.over_2m.mean)) {
+        } else if let Some(best) = others
+            .filter(|o| o.point.real.algorithm != Algorithm::Mixture2)
+            .min_by(|a, b| a.over_2m.mean.total_cmp(&b.over_2m.mean))
+        {
             let (mix, low, name) = (r.over_2m.mean, best.over_2m.mean, best.point.real.algorithm.name());
             checks.push(Check {
-                what: format!("{d}, m = {m}: kidnapped, Mixture-MCL is more than 2 m off for the least time"),
+                what: format!(
+                    "{d}, m = {m}: kidnapped, Mixture-MCL is more than 2 m off for less time than every other kind of \
+                     filter"
+                ),
                 holds: mix <= low,
-                detail: format!("{mix:.1}% against {low:.1}% for the best other ({name})"),
+                detail: format!("{mix:.2}% against {low:.2}% for the best other ({name})"),
             });
         }
     }
