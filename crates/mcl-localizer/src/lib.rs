@@ -13,7 +13,8 @@
 //!   `update_min_a` radians), with optional injected odometry errors; progress and every update reach a
 //!   [`localize::RunObserver`].
 //! - [`mapping`]: occupancy-grid mapping with known poses, from a corrected log.
-//! - [`evaluate`]: ATE, RPE, the relations metric, time within a distance, time to converge.
+//! - [`evaluate`]: ATE, RPE, the relations metric, time within a distance, time to converge, and the
+//!   best-fitting cluster of the end poses of runs without a reference.
 //!
 //! Errors are [`Error`]s naming the file, line, key or scan they are about.
 //!
