@@ -146,6 +146,35 @@ pub struct RunOutput {
     pub filter_seconds: f64,
 }
 
+impl RunOutput {
+    /// What `mcl localize` prints about a finished replay of `log` on `map` with `params`: the counts and times,
+    /// the final estimate and the scan fit at the last 10 poses (see [`crate::laser::final_fit`]).
+    pub fn summary(&self, params: &LocalizationParams, map: &OccupancyGrid, log: &Log) -> Vec<String> {
+        let mut lines = vec![format!(
+            "{} scans, {} filter updates ({} without a dual proposal, {} degenerate) in {:.1} s ({:.2} ms per \
+             update); algorithm {}, {} particles",
+            self.trajectory.len(),
+            self.n_updates,
+            self.n_dual_unavailable,
+            self.n_degenerate,
+            self.seconds,
+            1e3 * self.filter_seconds / self.n_updates.max(1) as f64,
+            params.resolved_algorithm(),
+            params.particles
+        )];
+        if let Some(p) = self.trajectory.points.last().map(|p| p.pose) {
+            lines.push(format!("final estimate: x {:.3} m, y {:.3} m, theta {:.4} rad", p.x, p.y, p.theta));
+        }
+        if let Some(f) = crate::laser::final_fit(map, log, &self.trajectory, 10, 0.2) {
+            lines.push(format!(
+                "scan fit at the last 10 poses: {:.1}% of the returns end within 0.2 m of an occupied cell",
+                100.0 * f
+            ));
+        }
+        lines
+    }
+}
+
 /// The largest normalised weight of a dual sample in `set` after the step that reported `report`: the filter keeps
 /// the dual samples of a step in the last `n_dual` slots of its set (`mcl_filter::filter`, step 4). `None` without
 /// dual samples, or when the step replaced samples afterwards (sensor resetting, re-initialisation).

@@ -216,7 +216,12 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
         write_trajectory(&mut buf, &out.trajectory)?;
         atomic_write(p, &buf).with_context(|| format!("writing {}", p.display()))?;
     }
-    print_run(args, &params, &map.grid, &log, &out);
+    for line in out.summary(&params, &map.grid, &log) {
+        say!("{line}");
+    }
+    if let Some(p) = &args.out {
+        say!("trajectory written to {}", p.display());
+    }
     Ok(())
 }
 
@@ -322,39 +327,6 @@ impl<'a> Pictures<'a> {
             eprintln!("wrote {} ({frames} frames)", p.display());
         }
         Ok(())
-    }
-}
-
-/// What `mcl localize` prints about a finished replay.
-fn print_run(
-    args: &LocalizeArgs,
-    params: &LocalizationParams,
-    map: &mcl_geometry::OccupancyGrid,
-    log: &mcl_logs::Log,
-    out: &mcl_localizer::localize::RunOutput,
-) {
-    let last = out.trajectory.points.last().map(|p| p.pose);
-    let fit = mcl_localizer::laser::final_fit(map, log, &out.trajectory, 10, 0.2);
-    say!(
-        "{} scans, {} filter updates ({} without a dual proposal, {} degenerate) in {:.1} s ({:.2} ms per update); \
-         algorithm {}, {} particles",
-        out.trajectory.len(),
-        out.n_updates,
-        out.n_dual_unavailable,
-        out.n_degenerate,
-        out.seconds,
-        1e3 * out.filter_seconds / out.n_updates.max(1) as f64,
-        params.resolved_algorithm(),
-        params.particles
-    );
-    if let Some(p) = last {
-        say!("final estimate: x {:.3} m, y {:.3} m, theta {:.4} rad", p.x, p.y, p.theta);
-    }
-    if let Some(f) = fit {
-        say!("scan fit at the last 10 poses: {:.1}% of the returns end within 0.2 m of an occupied cell", 100.0 * f);
-    }
-    if let Some(p) = &args.out {
-        say!("trajectory written to {}", p.display());
     }
 }
 
