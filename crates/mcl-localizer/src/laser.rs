@@ -108,13 +108,12 @@ pub fn scan_fit(map: &OccupancyGrid, scan: &RangeScan, pose: &Pose2, tolerance: 
         let gp = g.world_to_grid(p);
         let (cx, cy) = (gp.x.floor() as isize, gp.y.floor() as isize);
         let tol_cells = tolerance / res;
+        // The search square, clipped to the grid first: at a fine resolution the square is far larger than the map.
+        let (x0, x1) = (cx.saturating_sub(reach).max(0), cx.saturating_add(reach).min(g.width() as isize - 1));
+        let (y0, y1) = (cy.saturating_sub(reach).max(0), cy.saturating_add(reach).min(g.height() as isize - 1));
         let mut hit = false;
-        'search: for dy in -reach..=reach {
-            for dx in -reach..=reach {
-                let (ix, iy) = (cx + dx, cy + dy);
-                if ix < 0 || iy < 0 || ix as usize >= g.width() || iy as usize >= g.height() {
-                    continue;
-                }
+        'search: for iy in y0..=y1 {
+            for ix in x0..=x1 {
                 if map[(ix as usize, iy as usize)] != Occupancy::Occupied {
                     continue;
                 }
@@ -219,5 +218,26 @@ mod tests {
         assert!((off - 4.0 / 31.0).abs() < 1e-12, "{off}");
         let none = RangeScan { ranges: vec![10.0; 3], ..scan.clone() };
         assert_eq!(scan_fit(&map, &none, &pose, 0.2), None);
+    }
+
+    #[test]
+    fn scan_fit_on_a_map_of_micrometre_cells_searches_only_the_grid() {
+        // The same room scaled down 10⁵ times: 40 × 40 cells of 1 µm. A 0.2 m tolerance is 2 × 10⁵ cells, a square
+        // of 1.6 × 10¹¹ cells per beam unless the search is clipped to the grid; clipped, it is the 1600 cells.
+        let geo = GridGeometry::new(40, 40, 1e-6, Pose2::IDENTITY).unwrap();
+        let mut map = OccupancyGrid::filled(geo, Occupancy::Free);
+        map[(39, 20)] = Occupancy::Occupied;
+        let scan = RangeScan {
+            angle_min: 0.0,
+            angle_increment: 0.1,
+            max_range: 10.0,
+            sensor_in_robot: Pose2::IDENTITY,
+            ranges: vec![1.9e-5, 0.1, 5.0],
+        };
+        // The first end point is in the occupied cell, the second 0.1 m beyond the map (within 0.2 m of the cell,
+        // not within 1 µm), the third 5 m away.
+        let pose = Pose2::new(2e-5, 2e-5, 0.0);
+        assert_eq!(scan_fit(&map, &scan, &pose, 0.2), Some(2.0 / 3.0));
+        assert_eq!(scan_fit(&map, &scan, &pose, 1e-6), Some(1.0 / 3.0));
     }
 }
