@@ -158,6 +158,17 @@ pub struct LoadedMap {
     pub name: String,
 }
 
+/// Refuses an output path that names one of the inputs (the same file once links and `..` are resolved), before
+/// anything is read or written, so that writing the output cannot destroy an input. An output that does not exist
+/// yet cannot be an input; inputs that are `None` are not given.
+pub fn check_output(output: &Path, inputs: &[Option<&Path>]) -> Result<()> {
+    let Ok(out) = std::fs::canonicalize(output) else { return Ok(()) };
+    match inputs.iter().flatten().find(|i| std::fs::canonicalize(i).is_ok_and(|c| c == out)) {
+        Some(i) => Err(Error::input(output, format!("is also an input ({}): choose another output path", i.display()))),
+        None => Ok(()),
+    }
+}
+
 /// Reads a map: a ROS map_server YAML file (`.yaml`, `.yml`) or a CMU map (`.dat`, `.dat.gz`); checks it has free
 /// space.
 pub fn read_map(path: &Path) -> Result<LoadedMap> {

@@ -10,7 +10,9 @@ use mcl_harness::journal::atomic_write;
 use mcl_harness::progress::Progress;
 use mcl_localizer::dual::{DualTraining, RealDual};
 use mcl_localizer::evaluate::{EvalReport, EvalSettings, Frames, evaluate_trajectory};
-use mcl_localizer::inputs::{FrameSpec, InitSpec, LogFormat, first_pose, read_log, read_map, read_reference};
+use mcl_localizer::inputs::{
+    FrameSpec, InitSpec, LogFormat, check_output, first_pose, read_log, read_map, read_reference,
+};
 use mcl_localizer::laser::ScanConversion;
 use mcl_localizer::localize::{Init, Localizer, RunObserver, RunOptions, UpdateView};
 use mcl_localizer::mapping::{MappingConfig, build_map};
@@ -177,6 +179,10 @@ fn dual_for(
 
 /// Runs `mcl localize`.
 pub fn localize(args: &LocalizeArgs) -> Result<()> {
+    let inputs = [Some(args.log.as_path()), Some(&args.map), args.params.as_deref(), args.tree.as_deref()];
+    for out in [args.out.as_deref(), args.gif.as_deref()].into_iter().flatten() {
+        check_output(out, &inputs)?;
+    }
     let pfile = load_params(args.params.as_deref(), args.quiet)?;
     let mut params = pfile.params.clone();
     if let Some(a) = args.algorithm {
@@ -378,6 +384,9 @@ pub struct EvaluateArgs {
 
 /// Runs `mcl evaluate`.
 pub fn evaluate(args: &EvaluateArgs) -> Result<EvalReport> {
+    if let Some(json) = &args.json {
+        check_output(json, &[Some(&args.estimate), Some(&args.reference), args.relations.as_deref()])?;
+    }
     let estimate = read_trajectory_file(&args.estimate).map_err(|e| anyhow!("{e}"))?;
     let reference = read_reference(&args.reference)?;
     let relations = match &args.relations {
@@ -446,6 +455,8 @@ pub struct MapArgs {
 
 /// Runs `mcl map`.
 pub fn map(args: &MapArgs) -> Result<()> {
+    check_output(&args.out, &[Some(&args.log)])?;
+    check_output(&args.out.with_extension("pgm"), &[Some(&args.log)])?;
     let (log, _) = read_log_noting(&args.log, args.format)?;
     let config = MappingConfig { resolution: args.resolution, max_range: args.max_range, ..MappingConfig::default() };
     let (grid, report) = build_map(&log, &config)?;
@@ -515,6 +526,7 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
         return inspect_tree(file, args.map.as_deref());
     }
     let (Some(map_path), Some(out)) = (&args.map, &args.out) else { bail!("--map and --out are required") };
+    check_output(out, &[Some(map_path), args.log.as_deref(), args.params.as_deref()])?;
     let pfile = load_params(args.params.as_deref(), false)?;
     let mut params = pfile.params.clone();
     if let Some(n) = args.scans {
@@ -614,6 +626,10 @@ pub struct RenderArgs {
 
 /// Runs `mcl render`.
 pub fn render(args: &RenderArgs) -> Result<()> {
+    let inputs = [Some(args.map.as_path()), Some(&args.trajectory), args.log.as_deref(), args.reference.as_deref()];
+    for out in [args.out.as_deref(), args.gif.as_deref()].into_iter().flatten() {
+        check_output(out, &inputs)?;
+    }
     let map = read_map(&args.map)?;
     let traj: Trajectory = read_trajectory_file(&args.trajectory).map_err(|e| anyhow!("{e}"))?;
     if traj.is_empty() {

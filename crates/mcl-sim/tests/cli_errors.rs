@@ -187,6 +187,40 @@ fn bad_trajectories_and_references_name_the_file_and_line() {
 }
 
 #[test]
+fn an_output_that_names_an_input_is_refused_and_the_input_kept() {
+    let dir = temp_dir("overwrite");
+    let log = dir.join("run.clf");
+    std::fs::write(&log, flaser("1.0 2.0 3.0").repeat(3)).unwrap();
+    // A copy of the map, so that a regression overwrites nothing of the repository's.
+    for f in ["csail.yaml", "csail.pgm"] {
+        std::fs::copy(fixtures().join("maps").join(f), dir.join(f)).unwrap();
+    }
+    let (log_s, map) = (log.display().to_string(), dir.join("csail.yaml").display().to_string());
+    let map_before = std::fs::read(dir.join("csail.yaml")).unwrap();
+    let before = std::fs::read(&log).unwrap();
+    let pgm = dir.join("run.pgm");
+    std::fs::copy(&log, &pgm).unwrap();
+    // The same file under another spelling (`dir/./run.clf`) is the same file.
+    let dotted = dir.join(".").join("run.clf").display().to_string();
+    let yaml = dir.join("run.yaml").display().to_string();
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["localize", "--log", &log_s, "--map", &map, "--quiet", "--out", &dotted],
+        vec!["localize", "--log", &log_s, "--map", &map, "--quiet", "--gif", &map],
+        vec!["tree", "--map", &map, "--log", &log_s, "--out", &map],
+        // `map --out run.yaml` would write run.pgm beside it, and run.pgm is the log here.
+        vec!["map", "--log", pgm.to_str().unwrap(), "--out", &yaml],
+        vec!["evaluate", "--estimate", &log_s, "--reference", &log_s, "--json", &log_s],
+    ];
+    for args in cases {
+        let err = fails(&args);
+        assert!(err.contains("is also an input"), "{args:?}: {err}");
+    }
+    assert_eq!(std::fs::read(&log).unwrap(), before);
+    assert_eq!(std::fs::read(&pgm).unwrap(), before);
+    assert_eq!(std::fs::read(dir.join("csail.yaml")).unwrap(), map_before);
+}
+
+#[test]
 fn every_subcommand_explains_itself() {
     for (cmd, must) in [
         (
