@@ -15,18 +15,16 @@ mod common;
 mod neighbour_common;
 
 use common::{Kind, SimpleLaser, csail, fits_map, heavy, measure};
-use mcl_sensors::{
-    ArticleFeatures, Subsampled, SyntheticConfig, TrainingScanner, free_space_of, synthetic_training_set,
+use mcl_sensors::{ArticleFeatures, Subsampled, SyntheticConfig, free_space_of, synthetic_training_set};
+use neighbour_common::{
+    Prepared, assert_densities_integrate_to_one, block_bootstrap_median, default_config, enrichment, prepare,
+    simulated_enrichment, train,
 };
-use neighbour_common::{block_bootstrap_median, default_config, enrichment, quadrature, train};
 use std::sync::OnceLock;
 
 struct Setup {
-    map: mcl_geometry::OccupancyGrid,
-    cases: Vec<(mcl_sensors::RangeScan, mcl_geometry::Pose2)>,
+    prepared: Prepared,
     fits: Vec<bool>,
-    trained: neighbour_common::Trained,
-    config: mcl_sensors::NeighbourDualConfig,
 }
 
 fn setup() -> &'static Setup {
@@ -34,27 +32,16 @@ fn setup() -> &'static Setup {
     SETUP.get_or_init(|| {
         let (map, cases) = csail();
         let fits = fits_map(&map, &cases);
-        let config = default_config(&cases, 3);
-        let trained = train(&map, &config);
-        println!(
-            "CSAIL neighbour sampler: trained in {:.1} s wall clock ({:.1} s simulating {} scans), file {:.2} MB, \
-             {:.2} MB in memory",
-            trained.train_seconds,
-            trained.simulate_seconds,
-            config.scans,
-            trained.file_bytes as f64 / 1e6,
-            trained.memory_bytes as f64 / 1e6
-        );
-        Setup { map, cases, fits, trained, config }
+        Setup { prepared: prepare("CSAIL", map, cases), fits }
     })
 }
 
 #[test]
 fn csail_real_scans_meet_the_acceptance_figures() {
-    let s = setup();
-    assert_eq!(s.fits.iter().filter(|&&f| f).count(), 371, "scans whose reference fits the map");
+    let (s, fits) = (&setup().prepared, &setup().fits);
+    assert_eq!(fits.iter().filter(|&&f| f).count(), 371, "scans whose reference fits the map");
     let (e, outside) = enrichment(&s.trained.dual, &s.map, &s.cases, 1000, 11);
-    let fitting = e.select(&s.fits);
+    let fitting = e.select(fits);
     let (lo, hi) = block_bootstrap_median(&e.per_scan, 20, 2000, 1);
     println!("CSAIL real scans, neighbour sampler: {}", e.short());
     println!("  median: 95% block-bootstrap interval {lo:.1}x to {hi:.1}x (blocks of 20 consecutive scans)");
@@ -70,11 +57,7 @@ fn csail_real_scans_meet_the_acceptance_figures() {
 
 #[test]
 fn csail_simulated_scans_at_the_same_poses() {
-    let s = setup();
-    let scanner = TrainingScanner::new(&s.map, &s.config).unwrap();
-    let mut rng = mcl_filter::seeded(5);
-    let simulated: Vec<_> = s.cases.iter().map(|(_, p)| (scanner.simulate(p, &mut rng), *p)).collect();
-    let (e, outside) = enrichment(&s.trained.dual, &s.map, &simulated, 1000, 12);
+    let (e, outside) = simulated_enrichment(&setup().prepared);
     println!("CSAIL scans simulated at the 406 poses, neighbour sampler: {}", e.short());
     assert_eq!(outside, 0);
     // What the real scans lose is the mismatch between scan and map: simulated ones are served almost always.
@@ -83,12 +66,7 @@ fn csail_simulated_scans_at_the_same_poses() {
 
 #[test]
 fn csail_query_densities_integrate_to_one() {
-    let s = setup();
-    for k in [0, 150, 300] {
-        let (total, cells) = quadrature(&s.trained.dual, &s.map, &s.cases[k].0);
-        println!("CSAIL scan {k}: ∫ q̄ = {total:.5} by quadrature over {cells} lattice cells");
-        assert!((total - 1.0).abs() < 0.01, "scan {k}: ∫ q̄ = {total}");
-    }
+    assert_densities_integrate_to_one(&setup().prepared, "CSAIL", &[0, 150, 300]);
 }
 
 #[test]
@@ -116,11 +94,11 @@ fn csail_other_training_seeds() {
     if !heavy() {
         return;
     }
-    let s = setup();
+    let s = &setup().prepared;
     for seed in [7, 19] {
         let trained = train(&s.map, &default_config(&s.cases, seed));
         let (e, outside) = enrichment(&trained.dual, &s.map, &s.cases, 1000, 11);
-        let fitting = e.select(&s.fits);
+        let fitting = e.select(&setup().fits);
         println!("CSAIL real scans, training seed {seed}: {}; fitting: {}", e.short(), fitting.short());
         assert_eq!(outside, 0);
         assert!(e.median() >= 100.0 && e.at_least(20.0) >= 0.70 && e.served() >= 0.75 && fitting.served() >= 0.90);

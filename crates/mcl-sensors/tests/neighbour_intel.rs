@@ -11,35 +11,17 @@ mod common;
 mod neighbour_common;
 
 use common::{Kind, SimpleLaser, intel, measure};
-use mcl_sensors::{
-    ArticleFeatures, Subsampled, SyntheticConfig, TrainingScanner, free_space_of, synthetic_training_set,
+use mcl_sensors::{ArticleFeatures, Subsampled, SyntheticConfig, free_space_of, synthetic_training_set};
+use neighbour_common::{
+    Prepared, assert_densities_integrate_to_one, block_bootstrap_median, enrichment, prepare, simulated_enrichment,
 };
-use neighbour_common::{block_bootstrap_median, default_config, enrichment, quadrature, train};
 use std::sync::OnceLock;
 
-struct Setup {
-    map: mcl_geometry::OccupancyGrid,
-    cases: Vec<(mcl_sensors::RangeScan, mcl_geometry::Pose2)>,
-    trained: neighbour_common::Trained,
-    config: mcl_sensors::NeighbourDualConfig,
-}
-
-fn setup() -> &'static Setup {
-    static SETUP: OnceLock<Setup> = OnceLock::new();
+fn setup() -> &'static Prepared {
+    static SETUP: OnceLock<Prepared> = OnceLock::new();
     SETUP.get_or_init(|| {
         let (map, cases) = intel();
-        let config = default_config(&cases, 3);
-        let trained = train(&map, &config);
-        println!(
-            "Intel neighbour sampler: trained in {:.1} s wall clock ({:.1} s simulating {} scans), file {:.2} MB, \
-             {:.2} MB in memory",
-            trained.train_seconds,
-            trained.simulate_seconds,
-            config.scans,
-            trained.file_bytes as f64 / 1e6,
-            trained.memory_bytes as f64 / 1e6
-        );
-        Setup { map, cases, trained, config }
+        prepare("Intel", map, cases)
     })
 }
 
@@ -58,11 +40,7 @@ fn intel_real_scans_meet_the_acceptance_figures() {
 
 #[test]
 fn intel_simulated_scans_at_the_same_poses() {
-    let s = setup();
-    let scanner = TrainingScanner::new(&s.map, &s.config).unwrap();
-    let mut rng = mcl_filter::seeded(5);
-    let simulated: Vec<_> = s.cases.iter().map(|(_, p)| (scanner.simulate(p, &mut rng), *p)).collect();
-    let (e, outside) = enrichment(&s.trained.dual, &s.map, &simulated, 1000, 12);
+    let (e, outside) = simulated_enrichment(setup());
     println!("Intel scans simulated at the 910 poses, neighbour sampler: {}", e.short());
     assert_eq!(outside, 0);
     assert!(e.served() >= 0.97, "{}", e.short());
@@ -70,12 +48,7 @@ fn intel_simulated_scans_at_the_same_poses() {
 
 #[test]
 fn intel_query_densities_integrate_to_one() {
-    let s = setup();
-    for k in [0, 450, 900] {
-        let (total, cells) = quadrature(&s.trained.dual, &s.map, &s.cases[k].0);
-        println!("Intel scan {k}: ∫ q̄ = {total:.5} by quadrature over {cells} lattice cells");
-        assert!((total - 1.0).abs() < 0.01, "scan {k}: ∫ q̄ = {total}");
-    }
+    assert_densities_integrate_to_one(setup(), "Intel", &[0, 450, 900]);
 }
 
 #[test]

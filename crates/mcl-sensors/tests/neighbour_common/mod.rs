@@ -50,6 +50,53 @@ pub fn train(map: &OccupancyGrid, config: &NeighbourDualConfig) -> Trained {
     }
 }
 
+/// A map, its real scans with their reference poses, and the sampler trained for them with the default
+/// configuration (training seed 3).
+pub struct Prepared {
+    /// The map.
+    pub map: OccupancyGrid,
+    /// The real scans and their reference poses.
+    pub cases: Vec<(RangeScan, Pose2)>,
+    /// The trained sampler.
+    pub trained: Trained,
+    /// Its configuration.
+    pub config: NeighbourDualConfig,
+}
+
+/// Trains the default sampler for `cases` on `map` and prints how long it took and how large it is.
+pub fn prepare(name: &str, map: OccupancyGrid, cases: Vec<(RangeScan, Pose2)>) -> Prepared {
+    let config = default_config(&cases, 3);
+    let trained = train(&map, &config);
+    println!(
+        "{name} neighbour sampler: trained in {:.1} s wall clock ({:.1} s simulating {} scans), file {:.2} MB, {:.2} \
+         MB in memory",
+        trained.train_seconds,
+        trained.simulate_seconds,
+        config.scans,
+        trained.file_bytes as f64 / 1e6,
+        trained.memory_bytes as f64 / 1e6
+    );
+    Prepared { map, cases, trained, config }
+}
+
+/// The enrichment (and samples outside the free space) on scans simulated by the training scanner at the real
+/// scans' reference poses (simulation seed 5, sampling seed 12).
+pub fn simulated_enrichment(p: &Prepared) -> (Enrichment, usize) {
+    let scanner = mcl_sensors::TrainingScanner::new(&p.map, &p.config).unwrap();
+    let mut rng = mcl_filter::seeded(5);
+    let simulated: Vec<_> = p.cases.iter().map(|(_, x)| (scanner.simulate(x, &mut rng), *x)).collect();
+    enrichment(&p.trained.dual, &p.map, &simulated, 1000, 12)
+}
+
+/// Asserts that the query densities of the real scans `scans` integrate to one (quadrature, to 1%).
+pub fn assert_densities_integrate_to_one(p: &Prepared, name: &str, scans: &[usize]) {
+    for &k in scans {
+        let (total, cells) = quadrature(&p.trained.dual, &p.map, &p.cases[k].0);
+        println!("{name} scan {k}: ∫ q̄ = {total:.5} by quadrature over {cells} lattice cells");
+        assert!((total - 1.0).abs() < 0.01, "scan {k}: ∫ q̄ = {total}");
+    }
+}
+
 /// Enrichment of `draws` dual samples per scan near its true pose (within 0.5 m and 30°), and the number of
 /// samples that fell outside the map's free space.
 pub fn enrichment(
