@@ -20,12 +20,35 @@ pub enum GridError {
         /// Requested height in cells.
         height: usize,
     },
-    /// The resolution was not a positive finite number.
-    #[error("resolution must be a positive finite number of metres per cell, got {0}")]
+    /// The resolution was not a finite number of at least [`MIN_RESOLUTION`].
+    #[error("resolution must be a finite number of metres per cell of at least {MIN_RESOLUTION:e}, got {0:e}")]
     BadResolution(f64),
     /// The origin had a non-finite component.
     #[error("origin must be finite, got {0:?}")]
     BadOrigin(Pose2),
+    /// The grid is wider or taller than twice [`MAX_COORDINATE`].
+    #[error("{width} × {height} cells of {resolution:e} m span {span:.3e} m, more than the {:e} m a map may span", 2.0 * MAX_COORDINATE)]
+    TooWide {
+        /// Width in cells.
+        width: usize,
+        /// Height in cells.
+        height: usize,
+        /// Metres per cell.
+        resolution: f64,
+        /// The larger side, metres.
+        span: f64,
+    },
+    /// A corner of the grid lies farther than [`MAX_COORDINATE`] from the world's origin along x or y.
+    #[error(
+        "the grid's corner ({x:.6e}, {y:.6e}) m lies beyond ±{MAX_COORDINATE:e} m (origin, resolution and size \
+         together place the map outside the coordinates a map may use)"
+    )]
+    TooFar {
+        /// World x of the corner, metres.
+        x: f64,
+        /// World y of the corner, metres.
+        y: f64,
+    },
     /// The number of values did not match width × height.
     #[error("grid of {width} × {height} cells needs {expected} values, got {got}")]
     WrongLength {
@@ -39,6 +62,19 @@ pub enum GridError {
         got: usize,
     },
 }
+
+/// The finest resolution a grid may have, in metres per cell (0.1 mm).
+///
+/// The sensor models compute beam end points in single-precision cell coordinates: at 0.1 mm a 100 m beam spans
+/// 10⁶ cells, where `f32` still resolves 0.06 cell; finer cells would make end points land in the wrong cell. The
+/// finest occupancy maps in use are 1–2 cm, a hundred times coarser.
+pub const MIN_RESOLUTION: f64 = 1e-4;
+
+/// The largest absolute world coordinate, in metres, of any corner of a grid (10⁸ m).
+///
+/// This covers maps placed in UTM coordinates (northings up to 10⁷ m) with a margin of ten; at 10⁸ m an `f64`
+/// still resolves 15 nm. Beyond it, sums of coordinates and ranges lose precision and, near `f64::MAX`, overflow.
+pub const MAX_COORDINATE: f64 = 1e8;
 
 /// The geometry of a grid: size, resolution and where it lies in the world.
 ///
@@ -89,14 +125,26 @@ impl GridGeometry {
         if width == 0 || height == 0 {
             return Err(GridError::Empty { width, height });
         }
-        if !(resolution.is_finite() && resolution > 0.0) {
+        if !(resolution.is_finite() && resolution >= MIN_RESOLUTION) {
             return Err(GridError::BadResolution(resolution));
         }
         if !origin.is_finite() {
             return Err(GridError::BadOrigin(origin));
         }
         let (sin_yaw, cos_yaw) = origin.theta.sin_cos();
-        Ok(Self { width, height, resolution, origin, cos_yaw, sin_yaw, inv_resolution: 1.0 / resolution })
+        let geometry = Self { width, height, resolution, origin, cos_yaw, sin_yaw, inv_resolution: 1.0 / resolution };
+        let (w, h) = (width as f64, height as f64);
+        let span = w.max(h) * resolution;
+        if !(span <= 2.0 * MAX_COORDINATE) {
+            return Err(GridError::TooWide { width, height, resolution, span });
+        }
+        for corner in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)] {
+            let p = geometry.grid_to_world(Point2::new(corner.0, corner.1));
+            if !(p.x.abs() <= MAX_COORDINATE && p.y.abs() <= MAX_COORDINATE) {
+                return Err(GridError::TooFar { x: p.x, y: p.y });
+            }
+        }
+        Ok(geometry)
     }
 
     /// Width in cells (along the grid's x axis).
@@ -453,6 +501,18 @@ mod tests {
         assert!(matches!(GridGeometry::new(0, 3, 1.0, Pose2::IDENTITY), Err(GridError::Empty { .. })));
         assert!(matches!(GridGeometry::new(3, 3, 0.0, Pose2::IDENTITY), Err(GridError::BadResolution(_))));
         assert!(matches!(GridGeometry::new(3, 3, f64::NAN, Pose2::IDENTITY), Err(GridError::BadResolution(_))));
+        // Finer than 0.1 mm, or a corner beyond 10⁸ m (here: the origin, or a far corner of huge cells).
+        assert!(GridGeometry::new(3, 3, 1e-4, Pose2::IDENTITY).is_ok());
+        assert!(matches!(GridGeometry::new(3, 3, 0.9e-4, Pose2::IDENTITY), Err(GridError::BadResolution(_))));
+        assert!(GridGeometry::new(10, 10, 0.05, Pose2::new(-1e8, 1e8 - 0.5, 0.0)).is_ok());
+        let far = GridGeometry::new(10, 10, 0.05, Pose2::new(-1e8, 1e8 - 0.4, 0.0)).unwrap_err();
+        assert!(matches!(far, GridError::TooFar { .. }), "{far:?}");
+        assert!(far.to_string().contains("beyond ±1e8 m"), "{far}");
+        let huge = GridGeometry::new(2, 2, 1e308, Pose2::IDENTITY).unwrap_err();
+        assert!(matches!(huge, GridError::TooWide { span, .. } if span.is_infinite()), "{huge:?}");
+        assert!(matches!(GridGeometry::new(2001, 1, 1e5, Pose2::IDENTITY), Err(GridError::TooWide { .. })));
+        let rotated = GridGeometry::new(1001, 1, 1e5, Pose2::new(0.0, 0.0, std::f64::consts::FRAC_PI_2));
+        assert!(matches!(rotated, Err(GridError::TooFar { .. })), "{rotated:?}");
         let g = GridGeometry::new(3, 3, 1.0, Pose2::IDENTITY).unwrap();
         assert!(matches!(Grid::from_vec(g, vec![0u8; 8]), Err(GridError::WrongLength { expected: 9, got: 8, .. })));
     }

@@ -221,10 +221,11 @@ mod tests {
     }
 
     #[test]
-    fn scan_fit_on_a_map_of_micrometre_cells_searches_only_the_grid() {
-        // The same room scaled down 10⁵ times: 40 × 40 cells of 1 µm. A 0.2 m tolerance is 2 × 10⁵ cells, a square
-        // of 1.6 × 10¹¹ cells per beam unless the search is clipped to the grid; clipped, it is the 1600 cells.
-        let geo = GridGeometry::new(40, 40, 1e-6, Pose2::IDENTITY).unwrap();
+    fn scan_fit_on_a_map_of_the_finest_cells_searches_only_the_grid() {
+        // The same room scaled down 10³ times: 40 × 40 cells of 0.1 mm, the finest a map may have. A 0.2 m tolerance
+        // is 2000 cells, a square of 1.6 × 10⁷ cells per beam unless the search is clipped to the grid; clipped, it
+        // is the 1600 cells.
+        let geo = GridGeometry::new(40, 40, 1e-4, Pose2::IDENTITY).unwrap();
         let mut map = OccupancyGrid::filled(geo, Occupancy::Free);
         map[(39, 20)] = Occupancy::Occupied;
         let scan = RangeScan {
@@ -232,12 +233,12 @@ mod tests {
             angle_increment: 0.1,
             max_range: 10.0,
             sensor_in_robot: Pose2::IDENTITY,
-            ranges: vec![1.9e-5, 0.1, 5.0],
+            ranges: vec![1.9e-3, 0.1, 5.0],
         };
         // The first end point is in the occupied cell, the second 0.1 m beyond the map (within 0.2 m of the cell,
-        // not within 1 µm), the third 5 m away.
-        let pose = Pose2::new(2e-5, 2e-5, 0.0);
+        // not within 0.1 mm), the third 5 m away.
+        let pose = Pose2::new(2e-3, 2e-3, 0.0);
         assert_eq!(scan_fit(&map, &scan, &pose, 0.2), Some(2.0 / 3.0));
-        assert_eq!(scan_fit(&map, &scan, &pose, 1e-6), Some(1.0 / 3.0));
+        assert_eq!(scan_fit(&map, &scan, &pose, 1e-4), Some(1.0 / 3.0));
     }
 }

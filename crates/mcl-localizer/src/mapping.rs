@@ -69,6 +69,9 @@ pub enum MappingError {
     /// The log has no usable scan.
     #[error("mapping: the log has no scan with a finite pose and a return")]
     NoData,
+    /// The scans' poses place the map where no grid may lie (beyond ±10⁸ m).
+    #[error("mapping: {0}")]
+    Geometry(mcl_geometry::GridError),
     /// The map would be too large.
     #[error("mapping: the scans span {width} × {height} cells at this resolution (more than 20000 per side)")]
     TooLarge {
@@ -102,8 +105,8 @@ pub struct MappingReport {
 impl MappingConfig {
     fn validate(&self) -> Result<(), MappingError> {
         let bad = |field, value, expected| Err(MappingError::Config { field, value, expected });
-        if !(self.resolution.is_finite() && self.resolution > 0.0) {
-            return bad("resolution", self.resolution, "> 0");
+        if !(self.resolution.is_finite() && self.resolution >= mcl_geometry::grid::MIN_RESOLUTION) {
+            return bad("resolution", self.resolution, "≥ 1e-4 m, the finest cells a map may have");
         }
         if !(self.max_range.is_finite() && self.max_range > 0.0) {
             return bad("max_range", self.max_range, "> 0");
@@ -234,8 +237,7 @@ pub fn build_map(log: &Log, config: &MappingConfig) -> Result<(OccupancyGrid, Ma
     if width > 20_000 || height > 20_000 {
         return Err(MappingError::TooLarge { width, height });
     }
-    let geometry = GridGeometry::new(width, height, res, Pose2::new(ox, oy, 0.0))
-        .map_err(|_| MappingError::TooLarge { width, height })?;
+    let geometry = GridGeometry::new(width, height, res, Pose2::new(ox, oy, 0.0)).map_err(MappingError::Geometry)?;
     let mut l = vec![0.0f32; width * height];
     let (l_occ, l_free, clamp) = (config.l_occ as f32, config.l_free as f32, config.clamp as f32);
     let mut endpoints = 0;

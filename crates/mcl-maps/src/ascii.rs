@@ -145,8 +145,8 @@ pub fn parse_ascii_map(text: &str) -> Result<OccupancyGrid, MapError> {
     }
     let geometry =
         GridGeometry::new(width, height, resolution.unwrap_or(DEFAULT_RESOLUTION), origin.unwrap_or(Pose2::IDENTITY))
-            .map_err(|source| MapError::Grid { path: Default::default(), source })?;
-    Grid::from_vec(geometry, cells).map_err(|source| MapError::Grid { path: Default::default(), source })
+            .map_err(|source| MapError::Grid { path: Default::default(), error: source })?;
+    Grid::from_vec(geometry, cells).map_err(|source| MapError::Grid { path: Default::default(), error: source })
 }
 
 /// Loads an ASCII map file.

@@ -241,7 +241,7 @@ fn parse_text(text: &[u8], th: &CmuThresholds) -> Result<CmuMap, MapError> {
         ));
     }
     let geometry = GridGeometry::new(size_x, size_y, resolution_cm / 100.0, Pose2::IDENTITY)
-        .map_err(|source| MapError::Grid { path: Default::default(), source })?;
+        .map_err(|source| MapError::Grid { path: Default::default(), error: source })?;
     // Reorder from x-major file order into the grid's row-major (y) order; classify in f64 before rounding to f32.
     let mut occupancy = vec![0f32; n];
     let mut cells = vec![Occupancy::Unknown; n];
@@ -250,7 +250,7 @@ fn parse_text(text: &[u8], th: &CmuThresholds) -> Result<CmuMap, MapError> {
         occupancy[y * size_x + x] = p as f32;
         cells[y * size_x + x] = classify(p, th);
     }
-    let grid_err = |source| MapError::Grid { path: Default::default(), source };
+    let grid_err = |source| MapError::Grid { path: Default::default(), error: source };
     let occupancy = Grid::from_vec(geometry, occupancy).map_err(grid_err)?;
     let grid = Grid::from_vec(geometry, cells).map_err(grid_err)?;
     Ok(CmuMap { grid, occupancy, meta })

@@ -100,13 +100,12 @@ pub enum MapError {
         unknown: usize,
     },
     /// The map's geometry is invalid (for example a zero-sized image).
-    #[error("{}: {source}", Shown(path))]
+    #[error("{}: {error}", Shown(path))]
     Grid {
         /// The file.
         path: PathBuf,
-        /// The geometry error.
-        #[source]
-        source: GridError,
+        /// The geometry error (shown in the message, so not also a source: a chain would print it twice).
+        error: GridError,
     },
     /// A value to be written cannot be represented in the file (for example a non-finite brightness).
     #[error("{}: {message}", Shown(path))]

@@ -36,7 +36,7 @@ pub fn parse_mosaic_yaml(text: &str, yaml_path: &Path) -> Result<MosaicMeta, Map
     let doc = Doc::parse(text, yaml_path)?;
     doc.check_fields(&["image", "resolution", "origin"], "image, resolution, origin", UnknownFields::Error)?;
     let image = doc.string("image")?;
-    let (resolution, _) = doc.number("resolution", "a positive number", |v| v > 0.0)?;
+    let resolution = doc.resolution()?;
     let origin = doc.origin("origin")?;
     Ok(MosaicMeta { image: resolve_image(yaml_path, &image), resolution, origin })
 }
@@ -44,14 +44,14 @@ pub fn parse_mosaic_yaml(text: &str, yaml_path: &Path) -> Result<MosaicMeta, Map
 /// The brightness grid of a decoded image placed by `meta` (rows flipped so that row 0 is the bottom).
 pub fn mosaic_from_raster(raster: &Raster, meta: &MosaicMeta) -> Result<Grid<f32>, MapError> {
     let geometry = GridGeometry::new(raster.width(), raster.height(), meta.resolution, meta.origin)
-        .map_err(|source| MapError::Grid { path: meta.image.clone(), source })?;
+        .map_err(|source| MapError::Grid { path: meta.image.clone(), error: source })?;
     let top_first = raster.brightness();
     let w = raster.width();
     let mut data = Vec::with_capacity(top_first.len());
     for row in (0..raster.height()).rev() {
         data.extend_from_slice(&top_first[row * w..(row + 1) * w]);
     }
-    Grid::from_vec(geometry, data).map_err(|source| MapError::Grid { path: meta.image.clone(), source })
+    Grid::from_vec(geometry, data).map_err(|source| MapError::Grid { path: meta.image.clone(), error: source })
 }
 
 /// Loads a ceiling mosaic from its sidecar YAML file and the image it names.

@@ -6,8 +6,8 @@
 //! | key | meaning | required |
 //! | --- | --- | --- |
 //! | `image` | image file, relative to the YAML file's folder unless absolute | yes |
-//! | `resolution` | metres per pixel, positive | yes |
-//! | `origin` | `[x, y, yaw]`: world pose of the lower-left pixel's lower-left corner (metres, radians) | yes |
+//! | `resolution` | metres per pixel, at least 10⁻⁴ (`mcl_geometry::grid::MIN_RESOLUTION`) | yes |
+//! | `origin` | `[x, y, yaw]`: world pose of the lower-left pixel's lower-left corner (metres, radians; \|x\|, \|y\| ≤ 10⁸) | yes |
 //! | `negate` | `0`/`1` (or `false`/`true`): whether white means occupied | yes |
 //! | `occupied_thresh` | in [0, 1]: pixels with occupancy probability above it are occupied | yes |
 //! | `free_thresh` | in [0, 1], at most `occupied_thresh`: pixels below it are free | yes |
@@ -130,7 +130,7 @@ pub fn parse_ros_yaml_with(text: &str, yaml_path: &Path, options: &RosLoadOption
     let doc = Doc::parse(text, yaml_path)?;
     let warnings = doc.check_fields(KNOWN, KNOWN_LIST, options.unknown_fields)?;
     let image = doc.string("image")?;
-    let (resolution, _) = doc.number("resolution", "a positive number", |v| v > 0.0)?;
+    let resolution = doc.resolution()?;
     let origin = doc.origin("origin")?;
     let negate = doc.flag("negate")?;
     let unit = "a number between 0 and 1";
@@ -204,8 +204,9 @@ pub fn occupancy_of_cell(value: i8) -> Occupancy {
 
 /// Interprets a decoded image with the YAML fields, as map_server does (rows flipped so that row 0 is the bottom).
 pub fn ros_map_from_raster(raster: &Raster, meta: RosMapMeta) -> Result<RosMap, MapError> {
+    // The geometry comes from the YAML's resolution and origin with the image's size: errors name the YAML.
     let geometry = GridGeometry::new(raster.width(), raster.height(), meta.resolution, meta.origin)
-        .map_err(|source| MapError::Grid { path: meta.image.clone(), source })?;
+        .map_err(|source| MapError::Grid { path: meta.yaml_path.clone(), error: source })?;
     let (w, h, c) = (raster.width(), raster.height(), raster.channels() as usize);
     let mut cells = Vec::with_capacity(w * h);
     for row in (0..h).rev() {
@@ -213,7 +214,7 @@ pub fn ros_map_from_raster(raster: &Raster, meta: RosMapMeta) -> Result<RosMap, 
         cells.extend(line.chunks_exact(c).map(|px| cell_value(px, raster.channels(), raster.maxval(), &meta)));
     }
     let cells =
-        Grid::from_vec(geometry, cells).map_err(|source| MapError::Grid { path: meta.image.clone(), source })?;
+        Grid::from_vec(geometry, cells).map_err(|source| MapError::Grid { path: meta.image.clone(), error: source })?;
     let grid = cells.map(|&v| occupancy_of_cell(v));
     Ok(RosMap { grid, cells, meta })
 }

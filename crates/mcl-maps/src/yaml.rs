@@ -7,6 +7,7 @@
 use crate::error::MapError;
 use crate::spanned::{Node, line_of};
 use mcl_geometry::Pose2;
+use mcl_geometry::grid::{MAX_COORDINATE, MIN_RESOLUTION};
 use serde_saphyr::Spanned;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -222,8 +223,28 @@ impl<'t> Doc<'t> {
         for (i, (item, slot)) in items.iter().zip(v.iter_mut()).enumerate() {
             let name = ["x (metres)", "y (metres)", "yaw (radians)"][i];
             *slot = self.number_of(format!("{field}[{i}]"), item, &format!("a finite number for {name}"))?;
+            if i < 2 && slot.abs() > MAX_COORDINATE {
+                let expected = format!("a number within ±{MAX_COORDINATE:e} for {name}");
+                return Err(self.field_error(format!("{field}[{i}]"), item, &expected));
+            }
         }
         Ok(Pose2::new(v[0], v[1], v[2]))
+    }
+
+    /// The required `resolution` field: a positive number, and at least [`MIN_RESOLUTION`] metres per cell.
+    pub(crate) fn resolution(&self) -> Result<f64, MapError> {
+        let (v, line) = self.number("resolution", "a positive number", |v| v > 0.0)?;
+        if v < MIN_RESOLUTION {
+            return Err(self.error_at(
+                "resolution",
+                line,
+                format!(
+                    "{v:e} m per cell is finer than the {MIN_RESOLUTION:e} m the sensor models can resolve (beam end \
+                     points are computed in single-precision cells)"
+                ),
+            ));
+        }
+        Ok(v)
     }
 
     /// A Field error about `field` at `line` with a free message.

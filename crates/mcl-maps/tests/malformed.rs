@@ -72,6 +72,14 @@ fn bad_fields_name_file_line_and_field() {
         (with("resolution", "resolution: [1]"), ":2: field 'resolution': expected a positive number, got a sequence"),
         (with("resolution", ""), ": field 'resolution': missing (it is required)"),
         (
+            with("resolution", "resolution: 1e-9"),
+            ":2: field 'resolution': 1e-9 m per cell is finer than the 1e-4 m the sensor models can resolve",
+        ),
+        (
+            with("origin", "origin: [1e308, 0.0, 0.0]"),
+            ":3: field 'origin[0]': expected a number within ±1e8 for x (metres), got \"1e308\"",
+        ),
+        (
             with("origin", "origin: [0.0, a, 0.0]"),
             ":3: field 'origin[1]': expected a finite number for y (metres), got \"a\"",
         ),
