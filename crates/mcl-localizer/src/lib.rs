@@ -15,6 +15,8 @@
 //! - [`mapping`]: occupancy-grid mapping with known poses, from a corrected log.
 //! - [`evaluate`]: ATE, RPE, the relations metric, time within a distance, time to converge, and the
 //!   best-fitting cluster of the end poses of runs without a reference.
+//! - [`limits`]: the documented upper bounds of counts and sizes (particles, training scans, beams, runs, steps,
+//!   picture sides, threads), checked before anything is allocated, and raised with `MCL_LIMITS`.
 //!
 //! Errors are [`Error`]s naming the file, line, key or scan they are about.
 //!
@@ -61,6 +63,7 @@ pub mod error;
 pub mod evaluate;
 pub mod inputs;
 pub mod laser;
+pub mod limits;
 pub mod localize;
 pub mod mapping;
 pub mod params;

@@ -21,6 +21,7 @@
 //! - `update_min_d` is compared with the distance travelled since the last update (nav2 compares each of the odometry
 //!   frame's |Δx| and |Δy| with it).
 
+use crate::limits::{self, Limit};
 use mcl_filter::{Algorithm, FilterParams};
 use mcl_geometry::Pose2;
 use mcl_maps::spanned::Spanned;
@@ -298,6 +299,9 @@ pub enum ParamsErrorKind {
     /// Two parameters that do not go together.
     #[error("{0}")]
     Conflict(String),
+    /// A count above its documented limit ([`crate::limits`]).
+    #[error("{0}")]
+    Limit(crate::limits::LimitError),
 }
 
 /// A parameter error naming the file, the line and the key where known, e.g.
@@ -927,6 +931,16 @@ impl LocalizationParams {
                 )),
             });
         }
+        // Counts above their limits, before anything is sized by them.
+        for (key, limit, value) in [
+            ("particles", Limit::Particles, self.particles),
+            ("max_particles", Limit::Particles, self.max_particles),
+            ("dual_training_scans", Limit::TrainingScans, self.dual_training_scans),
+            ("dual_beams", Limit::Beams, self.dual_beams),
+        ] {
+            limits::check(limit, "", value)
+                .map_err(|e| ParamsError { kind: ParamsErrorKind::Limit(e), ..range(key, value as f64, "") })?;
+        }
         // Combinations the filter checks (e.g. Augmented MCL's 0 < α_slow < α_fast).
         self.filter_params().validate().map_err(|e| match e {
             mcl_filter::ParamsError::Field { field, value, expected } => range(field, value, expected),
@@ -1139,5 +1153,25 @@ mod tests {
         assert!(e.to_string().contains("neighbour, grid, pool"), "{e}");
         let e = err("dual_features: quantiles\n");
         assert!(e.to_string().contains("quantile, article, robust, rich"), "{e}");
+    }
+
+    #[test]
+    fn counts_above_their_limits_name_the_line_the_key_and_the_way_to_raise_them() {
+        for (text, line, key, limit) in [
+            ("alpha1: 0.2\nparticles: 1e9\n", 2, "particles", "particles"),
+            ("max_particles: 20000000\n", 1, "max_particles", "particles"),
+            ("dual_training_scans: 1e12\n", 1, "dual_training_scans", "training_scans"),
+            ("amcl:\n  ros__parameters:\n    dual_beams: 1000000000\n", 3, "dual_beams", "beams"),
+        ] {
+            let e = err(text);
+            assert_eq!((e.line, e.key.as_deref()), (Some(line), Some(key)), "{e}");
+            assert!(matches!(e.kind, ParamsErrorKind::Limit(_)), "{e}");
+            let msg = e.to_string();
+            assert!(msg.starts_with(&format!("p.yaml:{line}: parameter '{key}': ")), "{msg}");
+            assert!(msg.contains("is above the limit of"), "{msg}");
+            assert!(msg.contains(&format!("MCL_LIMITS={limit}=N")), "{msg}");
+        }
+        // At the limit is accepted.
+        assert!(LocalizationParams::parse("dual_beams: 10000\n", "p.yaml").is_ok());
     }
 }
