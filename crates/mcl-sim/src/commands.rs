@@ -14,6 +14,7 @@ use mcl_localizer::inputs::{
     FrameSpec, InitSpec, LogFormat, check_output, first_pose, read_log, read_map, read_reference,
 };
 use mcl_localizer::laser::ScanConversion;
+use mcl_localizer::limits::{self, Limit};
 use mcl_localizer::localize::{Init, Localizer, RunObserver, RunOptions, UpdateView};
 use mcl_localizer::mapping::{MappingConfig, build_map};
 use mcl_localizer::params::{DualSamplerKind, LocalizationParams, ParamsFile};
@@ -189,8 +190,10 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
         params.algorithm = Some(a);
     }
     if let Some(m) = args.particles {
+        limits::check(Limit::Particles, "--particles", m)?;
         params.particles = m;
     }
+    limits::check(Limit::PictureSide, "--render-size", args.render_size as usize)?;
     if args.render_every == Some(0) {
         bail!("--render-every must be at least 1");
     }
@@ -530,6 +533,7 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
     let pfile = load_params(args.params.as_deref(), false)?;
     let mut params = pfile.params.clone();
     if let Some(n) = args.scans {
+        limits::check(Limit::TrainingScans, "--scans", n)?;
         params.dual_training_scans = n;
     }
     params.validate().map_err(|e| anyhow!("{}", pfile.locate(e)))?;
@@ -630,6 +634,7 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     for out in [args.out.as_deref(), args.gif.as_deref()].into_iter().flatten() {
         check_output(out, &inputs)?;
     }
+    limits::check(Limit::PictureSide, "--size", args.size as usize)?;
     let map = read_map(&args.map)?;
     let traj: Trajectory = read_trajectory_file(&args.trajectory).map_err(|e| anyhow!("{e}"))?;
     if traj.is_empty() {

@@ -15,6 +15,7 @@ use mcl_filter::{Algorithm, DualSampler, FilterParams, ParticleSet, SensorModel,
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2};
 use mcl_harness::experiment::{Csv, fmt};
 use mcl_harness::runner::point_hash;
+use mcl_localizer::limits::{self, Limit};
 use mcl_scenarios::landmark::LandmarkConfig;
 use mcl_scenarios::map_world::{MapWorld, RunWorld, StartKind};
 use mcl_scenarios::{ceiling, range};
@@ -83,16 +84,13 @@ pub struct SnapshotArgs {
 /// Runs `mcl snapshot`.
 pub fn run(args: &SnapshotArgs) -> Result<()> {
     let algorithm: Algorithm = args.algorithm.parse().map_err(|e| anyhow::anyhow!("--algorithm: {e}"))?;
-    if args.particles == 0 {
-        bail!("--particles must be at least 1");
-    }
+    limits::check(Limit::Particles, "--particles", args.particles)?;
+    limits::check(Limit::Steps, "--length", args.length.unwrap_or(1))?;
+    limits::check(Limit::PictureSide, "--size", args.size as usize)?;
     if let Some(p) = args.noise
         && !(p > 0.0 && p < 1.0)
     {
         bail!("--noise: a fraction in (0, 1), got {p}");
-    }
-    if args.length == Some(0) {
-        bail!("--length must be at least 1");
     }
     let params = FilterParams { algorithm, particles: args.particles, ..FilterParams::default() };
     params.validate().context("filter parameters")?;

@@ -40,7 +40,8 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    // A malformed MCL_LIMITS is refused by every command, whether or not it checks a limit.
+    let result = mcl_localizer::limits::current().map_err(anyhow::Error::from).and_then(|_| match cli.command {
         Command::Experiment { name, args, data } => {
             if let Some(d) = data {
                 mcl_sim::datasets::set_data_dir(d);
@@ -53,7 +54,7 @@ fn main() -> ExitCode {
         Command::Tree(args) => mcl_sim::commands::tree(&args),
         Command::Render(args) => mcl_sim::commands::render(&args),
         Command::Snapshot(args) => mcl_sim::snapshot::run(&args),
-    };
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

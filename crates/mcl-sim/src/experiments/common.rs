@@ -4,6 +4,7 @@
 use anyhow::{Context, Result, bail};
 use mcl_filter::{Algorithm, FilterParams};
 use mcl_harness::runner::Shard;
+use mcl_localizer::limits::{self, Limit};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -83,6 +84,7 @@ impl ExperimentArgs {
     /// Checks `filter` (the parameters after `--filter`) with each algorithm an experiment will run, so bad
     /// overrides fail before any run starts.
     pub fn check_filter(filter: &FilterParams, algorithms: &[Algorithm]) -> Result<()> {
+        limits::check_filter(filter, "--filter ")?;
         for &algorithm in algorithms {
             FilterParams { algorithm, ..filter.clone() }
                 .validate()
@@ -115,22 +117,16 @@ impl ExperimentArgs {
 
     /// Checks the flags every experiment shares.
     pub fn validate(&self) -> Result<()> {
-        if self.runs == Some(0) {
-            bail!("--runs must be at least 1");
-        }
-        if let Some(p) = &self.particles
-            && p.contains(&0)
-        {
-            bail!("--particles: every particle count must be at least 1");
+        limits::check(Limit::Runs, "--runs", self.runs.unwrap_or(1))?;
+        for &m in self.particles.iter().flatten() {
+            limits::check(Limit::Particles, "--particles", m)?;
         }
         if let Some(n) = &self.noise
             && let Some(bad) = n.iter().find(|&&p| !(p > 0.0 && p < 1.0))
         {
             bail!("--noise: noise levels are fractions in (0, 1), got {bad}");
         }
-        if self.threads == Some(0) {
-            bail!("--threads must be at least 1");
-        }
+        limits::check(Limit::Threads, "--threads", self.threads.unwrap_or(1))?;
         Ok(())
     }
 }
