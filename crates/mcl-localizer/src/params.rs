@@ -772,8 +772,9 @@ impl LocalizationParams {
         }
     }
 
-    /// Checks every field that does not depend on the map or the log; errors name the field (no file or line:
-    /// [`ParamsFile`] adds them for parameters read from a file).
+    /// Checks every field that does not depend on the map or the log, and the counts against the process's
+    /// [`crate::limits`]; errors name the field (no file or line: [`ParamsFile`] adds them for parameters read from
+    /// a file).
     pub fn validate(&self) -> Result<(), ParamsError> {
         let range = |key: &str, value: f64, expected: &str| ParamsError {
             file: String::new(),
