@@ -486,7 +486,7 @@ impl Field<'_> {
         choices.iter().find(|(name, _)| *name == s).map(|(_, v)| *v).ok_or_else(|| {
             let names: Vec<&str> = choices.iter().map(|(n, _)| *n).collect();
             self.err(ParamsErrorKind::Range {
-                value: format!("{s:?}"),
+                value: yaml::shown_text(&s),
                 expected: format!("one of {}", names.join(", ")),
             })
         })
@@ -578,7 +578,8 @@ impl LocalizationParams {
         let root = yaml::parse(text).map_err(|(line, message)| ParamsError {
             file: file.to_string(),
             line,
-            key: None,
+            // The parser reports a refused value (`.nan`, `1e400`) by position; the key on that line names it.
+            key: line.and_then(|l| yaml::key_on_line(text, l)).map(str::to_string),
             kind: ParamsErrorKind::Syntax(message),
         })?;
         let entries = parameter_map(file, &root)?;
@@ -606,7 +607,7 @@ impl LocalizationParams {
                 "algorithm" => {
                     let s = f.text()?;
                     p.algorithm = Some(s.parse::<Algorithm>().map_err(|e| {
-                        f.err(ParamsErrorKind::Range { value: format!("{s:?}"), expected: e.to_string() })
+                        f.err(ParamsErrorKind::Range { value: yaml::shown_text(&s), expected: e.to_string() })
                     })?);
                 }
                 "particles" => p.particles = f.count()?,
@@ -780,7 +781,7 @@ impl LocalizationParams {
             file: String::new(),
             line: None,
             key: Some(key.to_string()),
-            kind: ParamsErrorKind::Range { value: value.to_string(), expected: expected.to_string() },
+            kind: ParamsErrorKind::Range { value: yaml::shown_number(value), expected: expected.to_string() },
         };
         let unit = |v: f64| v.is_finite() && (0.0..=1.0).contains(&v);
         let positive = |v: f64| v.is_finite() && v > 0.0;

@@ -89,9 +89,9 @@ impl Node {
     /// The value shown in a message: scalars as written, containers by kind.
     pub fn shown(&self) -> String {
         match self {
-            Node::Str(s) => format!("{s:?}"),
+            Node::Str(s) => shown_text(s),
             Node::Int(i) => i.to_string(),
-            Node::Float(x) => x.to_string(),
+            Node::Float(x) => shown_number(*x),
             Node::Bool(b) => b.to_string(),
             other => other.kind().to_string(),
         }
@@ -168,9 +168,50 @@ impl<'de> Deserialize<'de> for Node {
     }
 }
 
+/// Longest quoted text an error message repeats from its input, in characters; longer values are cut (a 10 MB
+/// token in a file would otherwise become a 10 MB error line).
+pub const SHOWN_TEXT_CHARS: usize = 60;
+
+/// `s` quoted as in Rust's debug form, cut after [`SHOWN_TEXT_CHARS`] characters with its length in bytes.
+pub fn shown_text(s: &str) -> String {
+    match s.char_indices().nth(SHOWN_TEXT_CHARS) {
+        None => format!("{s:?}"),
+        Some((end, _)) => format!("{:?}… ({} bytes)", &s[..end], s.len()),
+    }
+}
+
+/// A number as an error message shows it: plain decimal where that is short (`0.05`, `-3`, `1000000`), scientific
+/// otherwise (`1e300`, `-1e-300`), never hundreds of digits.
+pub fn shown_number(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || !a.is_finite() || (1e-4..1e16).contains(&a) { v.to_string() } else { format!("{v:e}") }
+}
+
+/// The key of a `key: value` line of a YAML text (1-based `line`, leading spaces and a `- ` ignored), for naming
+/// the parameter of a syntax error the YAML parser reports only by position.
+pub fn key_on_line(text: &str, line: u64) -> Option<&str> {
+    let l = text.lines().nth(usize::try_from(line).ok()?.checked_sub(1)?)?;
+    let l = l.trim_start();
+    let l = l.strip_prefix("- ").unwrap_or(l).trim_start();
+    let (k, _) = l.split_once(':')?;
+    (!k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')).then_some(k)
+}
+
 /// The 1-based line of a location, or `None` where the parser could not tell.
 pub fn line_of(loc: &serde_saphyr::Location) -> Option<u64> {
     (loc.line() > 0).then(|| loc.line())
+}
+
+/// serde-saphyr's words for a refused `.nan`, `.inf` or overflowing number and for a duplicate key, said as what the
+/// file must hold (rather than how to configure the parser).
+pub fn plain_policy(message: String) -> String {
+    if let Some(m) = message.strip_suffix(" rejected by the configured policy") {
+        format!("{m}: every number must be finite")
+    } else if let Some(m) = message.strip_suffix(", set DuplicateKeyPolicy in Options if acceptable") {
+        format!("{m} (each key may be given once)")
+    } else {
+        message
+    }
 }
 
 /// Parses a YAML document into a [`Node`] tree; the error is `(line, message)`.
@@ -189,13 +230,40 @@ pub fn parse(text: &str) -> Result<Spanned<Node>, (Option<u64>, String)> {
         if let Some(i) = message.rfind(" at line ") {
             message.truncate(i);
         }
-        (line, message)
+        (line, plain_policy(message))
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shown_values_stay_short() {
+        assert_eq!(shown_text("abc"), "\"abc\"");
+        let long = "é".repeat(100);
+        let shown = shown_text(&long);
+        assert_eq!(shown, format!("{:?}… (200 bytes)", "é".repeat(SHOWN_TEXT_CHARS)), "cut at a character boundary");
+        assert_eq!(shown_number(0.05), "0.05");
+        assert_eq!(shown_number(-3.0), "-3");
+        assert_eq!(shown_number(0.0), "0");
+        assert_eq!(shown_number(1e300), "1e300");
+        assert_eq!(shown_number(-1e-300), "-1e-300");
+        assert_eq!(shown_number(f64::NAN), "NaN");
+    }
+
+    #[test]
+    fn the_key_of_a_line_names_a_refused_value() {
+        let text = "alpha1: 0.2\namcl:\n  ros__parameters:\n    z_hit: 1e400\n  - max_beams: 3\n# c: 1\n";
+        assert_eq!(key_on_line(text, 1), Some("alpha1"));
+        assert_eq!(key_on_line(text, 4), Some("z_hit"));
+        assert_eq!(key_on_line(text, 5), Some("max_beams"));
+        assert_eq!(key_on_line(text, 6), None, "a comment is not a key");
+        assert_eq!(key_on_line(text, 0), None);
+        assert_eq!(key_on_line(text, 99), None);
+        let e = parse("sigma_hit: .nan\n").unwrap_err();
+        assert_eq!(e, (Some(1), "non-finite float `.nan`: every number must be finite".to_string()));
+    }
 
     #[test]
     fn nested_mappings_keep_key_lines_and_types() {

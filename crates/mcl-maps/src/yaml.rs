@@ -5,7 +5,7 @@
 //! what, and got what (`field 'resolution': expected a positive number, got "-0.05"`).
 
 use crate::error::MapError;
-use crate::spanned::{Node, line_of};
+use crate::spanned::{Node, line_of, plain_policy, shown_number, shown_text};
 use mcl_geometry::Pose2;
 use mcl_geometry::grid::{MAX_COORDINATE, MIN_RESOLUTION};
 use serde_saphyr::Spanned;
@@ -43,6 +43,7 @@ impl<'t> Doc<'t> {
             if let Some(i) = message.rfind(" at line ") {
                 message.truncate(i);
             }
+            let mut message = plain_policy(message);
             let line = loc.as_ref().and_then(line_of);
             // Name the field when the error's line is a `key: value` line of the top-level mapping.
             let key = line
@@ -101,7 +102,7 @@ impl<'t> Doc<'t> {
     /// The value as written in the file, for messages: quoted scalars as their text, others as their source.
     fn shown(&self, node: &Spanned<Node>) -> String {
         match &node.value {
-            Node::Str(s) => format!("{s:?}"),
+            Node::Str(s) => shown_text(s),
             Node::Null => "nothing (null)".to_owned(),
             Node::Seq(_) => "a sequence".to_owned(),
             Node::Map(_) => "a mapping".to_owned(),
@@ -113,9 +114,9 @@ impl<'t> Doc<'t> {
                     self.text.get(start..end)
                 });
                 match (source, scalar) {
-                    (Some(s), _) if !s.is_empty() => format!("{s:?}"),
+                    (Some(s), _) if !s.is_empty() => shown_text(s),
                     (_, Node::Int(i)) => format!("\"{i}\""),
-                    (_, Node::Float(x)) => format!("\"{x}\""),
+                    (_, Node::Float(x)) => format!("\"{}\"", shown_number(*x)),
                     (_, Node::Bool(b)) => format!("\"{b}\""),
                     _ => "a value".to_owned(),
                 }

@@ -133,6 +133,33 @@ fn bad_parameter_files_name_the_line_and_key() {
 }
 
 #[test]
+fn messages_name_the_parameter_and_stay_short() {
+    let dir = temp_dir("messages");
+    let log = fixtures().join("logs/mit-csail-head200.clf").display().to_string();
+    let long = "x".repeat(10_000);
+    let cases = [
+        // A value the YAML parser refuses by position is named by the key on its line, flat or nested.
+        ("nan.yaml", "alpha1: 0.2\nsigma_hit: .nan\n".to_string(), "nan.yaml:2: parameter 'sigma_hit'", "finite"),
+        ("inf.yaml", "amcl:\n  ros__parameters:\n    z_hit: 1e400\n".into(), "inf.yaml:3: parameter 'z_hit'", "finite"),
+        // Numbers far from one are shown in scientific form, long strings cut with their length.
+        ("tiny.yaml", "alpha1: -1e-300\n".into(), "parameter 'alpha1': -1e-300 is out of range", ""),
+        ("long.yaml", format!("laser_model_type: {long}\n"), "parameter 'laser_model_type': \"xxxxx", "(10000 bytes)"),
+    ];
+    for (name, text, at, more) in cases {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let err = fails(&["localize", "--log", &log, "--map", &csail_map(), "--params", &path.display().to_string()]);
+        assert!(err.contains(at) && err.contains(more), "{name}: expected `{at}` and `{more}` in:\n{err}");
+        assert!(err.len() < 400, "{name}: a message of {} bytes:\n{err}", err.len());
+    }
+    // An experiment's --filter names the key whose value does not fit, and a negative number is a value.
+    let err = fails(&["experiment", "noise-sweep", "--quick", "--filter", "particles=nan"]);
+    assert!(err.contains("--filter `particles=nan`: not a valid `particles`"), "{err}");
+    let err = fails(&["experiment", "noise-sweep", "--quick", "--seed", "-1"]);
+    assert!(err.contains("invalid value '-1' for '--seed"), "{err}");
+}
+
+#[test]
 fn bad_trajectories_and_references_name_the_file_and_line() {
     let dir = temp_dir("traj");
     let good = dir.join("good.traj");

@@ -39,7 +39,10 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    // Negative numbers are values, not flags (`--seed -1` is then an invalid value, not an "unexpected argument").
+    let mut cmd = <Cli as clap::CommandFactory>::command().mut_subcommands(|c| c.allow_negative_numbers(true));
+    let matches = cmd.get_matches_mut();
+    let cli = <Cli as clap::FromArgMatches>::from_arg_matches(&matches).unwrap_or_else(|e| e.format(&mut cmd).exit());
     // A malformed MCL_LIMITS is refused by every command, whether or not it checks a limit.
     let result = mcl_localizer::limits::current().map_err(anyhow::Error::from).and_then(|_| match cli.command {
         Command::Experiment { name, args, data } => {

@@ -174,6 +174,8 @@ where
                 .with_context(|| format!("--filter `{o}`: no parameter `{key}`"))?;
         }
         *slot = v;
+        // Checked one override at a time, so the error names the key whose value does not fit.
+        serde_json::from_value::<T>(value.clone()).with_context(|| format!("--filter `{o}`: not a valid `{key}`"))?;
     }
     serde_json::from_value(value).map_err(|e| anyhow::anyhow!("--filter: {e}"))
 }
