@@ -90,8 +90,10 @@ pub fn run<E: Experiment>(args: &E::Args, settings: &Settings) -> Result<()> {
     if measures && settings.shard.is_some() {
         bail!("{} measures time on this machine; its results cannot be split across processes (drop --shard)", E::NAME);
     }
-    let mut experiment = E::plan(args)?;
     let dir = settings.out.clone();
+    // Before anything is computed: the folder exists, can be written, and no other process writes it.
+    let _lock = crate::lock::FolderLock::acquire(&dir, settings.shard)?;
+    let mut experiment = E::plan(args)?;
     prepare_out_dir(&dir, experiment.config(), settings.fresh || measures)?;
     let shard = settings.shard;
     let stage = Stage { dir: &dir, shard, name: E::NAME };

@@ -155,6 +155,21 @@ impl Journal {
         let runs_dir = dir.join("runs");
         fs::create_dir_all(&runs_dir)?;
         let path = runs_dir.join(format!("journal-{tag}.jsonl"));
+        let mut file = OpenOptions::new().create(true).append(true).open(&path)?;
+        // One writer per journal, locked before it is read or cut back: a second process of the same shard (or a
+        // second results-writing process that got past the folder lock of [`crate::lock`]) is refused instead of
+        // appending beside the first.
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(fs::TryLockError::WouldBlock) => {
+                return Err(io::Error::new(
+                    io::ErrorKind::WouldBlock,
+                    format!("{} is being appended to by another process", path.display()),
+                ));
+            }
+            // A file system without advisory locks: the folder lock's warning has said so; go on unlocked.
+            Err(fs::TryLockError::Error(_)) => {}
+        }
         let mut table = RunTable::new();
         let mut entries: Vec<PathBuf> = fs::read_dir(&runs_dir)?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -164,11 +179,9 @@ impl Journal {
         for p in &entries {
             let valid_len = read_journal(p, &mut table)?;
             if *p == path {
-                let f = OpenOptions::new().write(true).open(p)?;
-                f.set_len(valid_len)?;
+                file.set_len(valid_len)?;
             }
         }
-        let mut file = OpenOptions::new().create(true).append(true).open(&path)?;
         file.seek(SeekFrom::End(0))?;
         Ok((Journal { file, path }, table))
     }
@@ -223,6 +236,22 @@ mod tests {
 
     fn rec(run: u64, record: serde_json::Value) -> RunRecord {
         RunRecord { point: "p".into(), run, record }
+    }
+
+    #[test]
+    fn a_journal_has_one_writer_at_a_time() {
+        let dir = temp_dir("one-writer");
+        let (mut first, _) = Journal::open(&dir, "a").unwrap();
+        first.append(&rec(0, json!({"error_cm": 1.0}))).unwrap();
+        let e = Journal::open(&dir, "a").err().expect("the journal is locked");
+        assert_eq!(e.kind(), io::ErrorKind::WouldBlock);
+        assert!(e.to_string().contains("journal-a.jsonl is being appended to by another process"), "{e}");
+        let (_, table) = Journal::open(&dir, "b").expect("another journal of the folder opens");
+        assert_eq!(table["p"].len(), 1, "and reads the locked one");
+        drop(first);
+        let (_, table) = Journal::open(&dir, "a").expect("released when the writer is dropped");
+        assert_eq!(table["p"].len(), 1, "the record is kept");
+        fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -13,6 +13,7 @@
 
 pub mod experiment;
 pub mod journal;
+pub mod lock;
 pub mod plot;
 pub mod progress;
 pub mod runner;

@@ -102,14 +102,14 @@ fn mcl(args: &[&str]) {
     assert!(out.status.success(), "mcl {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
 }
 
-/// Every file under `dir` (relative path → bytes).
+/// Every file under `dir` (relative path → bytes), but the folder lock `.lock` (it records process ids).
 fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     fn walk(root: &Path, dir: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
         for e in std::fs::read_dir(dir).unwrap().flatten() {
             let p = e.path();
             if p.is_dir() {
                 walk(root, &p, out);
-            } else {
+            } else if p.file_name().is_some_and(|n| n != ".lock") {
                 out.insert(p.strip_prefix(root).unwrap().to_path_buf(), std::fs::read(&p).unwrap());
             }
         }

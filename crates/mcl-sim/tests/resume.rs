@@ -1,7 +1,8 @@
 //! Experiment results are never lost or half-written: an experiment killed with SIGKILL part way resumes
 //! from its journal and produces the same final files as an uninterrupted run, also when the kill tore the last
 //! journal line; and a run killed at any moment while it writes its final files never leaves a partial file under a
-//! final name (they are written to a temporary file and renamed).
+//! final name (they are written to a temporary file and renamed); and a second process on a folder in use is refused
+//! at once while the first finishes with whole results.
 
 use std::io::Write;
 use std::os::unix::process::ExitStatusExt;
@@ -101,6 +102,38 @@ fn a_killed_experiment_resumes_to_the_same_results() {
     for ((name, a), (_, b)) in got.iter().zip(&expected) {
         assert!(a == b, "{name} of the resumed run differs from the uninterrupted run's");
     }
+    let _ = std::fs::remove_dir_all(&reference);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_second_process_on_a_folder_in_use_is_refused_and_the_first_finishes_whole() {
+    let reference = temp_dir("lock-reference");
+    run_to_completion(&reference);
+    let expected = final_files(&reference);
+
+    let out = temp_dir("locked");
+    let first = command(&out).spawn().expect("spawn mcl");
+    let deadline = Instant::now() + Duration::from_secs(300);
+    while journal_lines(&out) < 1 {
+        assert!(Instant::now() < deadline, "no journal lines after 300 s");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // The folder is in use: another results-writing process and a shard are refused at once, writing nothing.
+    for extra in [&[][..], &["--shard", "0/2"][..]] {
+        let t = Instant::now();
+        let o = command(&out).args(extra).output().expect("run mcl");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{extra:?}: {err}");
+        assert!(err.starts_with("error: ") && err.contains("is in use by another process"), "{err}");
+        assert!(err.contains(&format!("pid {} (results)", first.id())), "names the first process: {err}");
+        assert!(t.elapsed() < Duration::from_secs(30), "refused after {:?}", t.elapsed());
+    }
+    let o = first.wait_with_output().expect("wait");
+    assert!(o.status.success(), "the first run failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    let got = final_files(&out);
+    assert_eq!(got, expected, "the folder holds the first run's results, whole");
+    assert_eq!(journal_lines(&out), journal_lines(&reference), "every run journaled once");
     let _ = std::fs::remove_dir_all(&reference);
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -47,7 +47,8 @@ fn final_files(out: &Path) -> Vec<(String, Vec<u8>)> {
         .flatten()
         .filter(|e| e.path().is_file())
         .map(|e| (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).expect("read")))
-        .filter(|(n, _)| n != "manifest.json")
+        // `.lock` records the process ids of the folder's writers.
+        .filter(|(n, _)| n != "manifest.json" && n != ".lock")
         .collect();
     v.sort();
     v

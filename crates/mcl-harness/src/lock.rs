@@ -1,0 +1,155 @@
+//! An advisory lock on an experiment's output folder, taken before any computation and held until the process
+//! ends, so that two processes never write one folder's results at once.
+//!
+//! The lock is the file `.lock` in the folder (created on first use, never removed), locked with the operating
+//! system's advisory file locks (`flock` on Unix, `LockFileEx` on Windows, through [`std::fs::File::try_lock`]):
+//!
+//! - a process that writes the results (no `--shard`) holds it **exclusively**: a second such process, or a shard
+//!   started while it runs, is refused;
+//! - a shard process holds it **shared**: the shards of one experiment run side by side in one folder (each appends
+//!   to its own journal), and a results-writing process is refused while any of them runs. Two processes of the same
+//!   shard are kept apart by the lock on that shard's journal ([`crate::journal::Journal::open`]).
+//!
+//! Creating the folder and the lock file is also the check that the folder can be written, made before anything is
+//! computed. Each holder records its process id and role in the file, so a refusal can name the other process. The
+//! locks are released by the operating system when the process ends, however it ends, so a killed run leaves no
+//! stale lock (only a stale record, which the refusal quotes as "recorded"). On a file system that has no advisory
+//! locks (some network mounts) the lock cannot be taken: a warning says so and the process goes on unlocked.
+
+use crate::runner::Shard;
+use anyhow::{Context, Result, bail};
+use std::fs::{File, OpenOptions, TryLockError};
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// File name of the lock inside an output folder.
+pub const LOCK_FILE: &str = ".lock";
+
+/// A held lock on an output folder; released when dropped (or when the process ends).
+#[derive(Debug)]
+pub struct FolderLock {
+    _file: File,
+    path: PathBuf,
+}
+
+impl FolderLock {
+    /// Creates `dir` (and its parents) if needed and locks it for this process: exclusively without a shard,
+    /// shared with one. Fails at once, naming the other process as recorded, when the lock is held in a way that
+    /// conflicts; fails naming the folder when it cannot be created or written.
+    pub fn acquire(dir: &Path, shard: Option<Shard>) -> Result<FolderLock> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating the output folder {}", dir.display()))?;
+        let path = dir.join(LOCK_FILE);
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .with_context(|| format!("{}: the output folder cannot be written", dir.display()))?;
+        let attempt = match shard {
+            None => file.try_lock(),
+            Some(_) => file.try_lock_shared(),
+        };
+        match attempt {
+            Ok(()) => {}
+            Err(TryLockError::WouldBlock) => {
+                let mut recorded = String::new();
+                let _ = file.read_to_string(&mut recorded);
+                let holders: Vec<&str> = recorded.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+                let who = if holders.is_empty() {
+                    "another process".to_string()
+                } else {
+                    format!("another process (recorded in {}: {})", path.display(), holders.join(", "))
+                };
+                let mine = match shard {
+                    None => "writing its results".to_string(),
+                    Some(s) => format!("running shard {}/{}", s.index, s.count),
+                };
+                bail!(
+                    "{} is in use by {who}; this process ({mine}) would write into it at the same time: wait for \
+                     the other to finish, or choose another --out",
+                    dir.display()
+                );
+            }
+            // A file system without advisory locks (some network mounts): go on unlocked, as before locks existed.
+            Err(TryLockError::Error(e)) => {
+                eprintln!("warning: {}: cannot be locked ({e}); going on without the lock", path.display());
+            }
+        }
+        let role = match shard {
+            None => "results".to_string(),
+            Some(s) => format!("shard {}/{}", s.index, s.count),
+        };
+        let record = format!("pid {} ({role})\n", std::process::id());
+        // The exclusive holder replaces the records; shared holders add theirs. A failure to record is not fatal:
+        // the lock itself is what keeps processes apart.
+        let _ = if shard.is_none() {
+            file.set_len(0).and_then(|()| file.seek(SeekFrom::Start(0))).and_then(|_| file.write_all(record.as_bytes()))
+        } else {
+            file.seek(SeekFrom::End(0)).and_then(|_| file.write_all(record.as_bytes()))
+        };
+        Ok(FolderLock { _file: file, path })
+    }
+
+    /// The lock file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("mcl-lock-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn results_writers_exclude_each_other_and_shards() {
+        let d = temp("exclusive");
+        let held = FolderLock::acquire(&d.join("a/b"), None).unwrap();
+        assert!(held.path().exists(), "the folder and its parents are created");
+        // Locks conflict between open file descriptions, in one process as across processes.
+        let again = FolderLock::acquire(&d.join("a/b"), None).unwrap_err().to_string();
+        assert!(again.contains("is in use by another process"), "{again}");
+        assert!(again.contains(&format!("pid {} (results)", std::process::id())), "{again}");
+        let shard = FolderLock::acquire(&d.join("a/b"), Some(Shard { index: 0, count: 2 })).unwrap_err();
+        assert!(shard.to_string().contains("running shard 0/2"), "{shard}");
+        drop(held);
+        assert!(FolderLock::acquire(&d.join("a/b"), None).is_ok(), "released when dropped");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn shards_share_the_folder_and_keep_out_a_results_writer() {
+        let d = temp("shared");
+        let s0 = FolderLock::acquire(&d, Some(Shard { index: 0, count: 2 })).unwrap();
+        let s1 = FolderLock::acquire(&d, Some(Shard { index: 1, count: 2 })).unwrap();
+        let main = FolderLock::acquire(&d, None).unwrap_err().to_string();
+        assert!(main.contains("(shard 0/2)") && main.contains("(shard 1/2)"), "{main}");
+        drop((s0, s1));
+        let text = {
+            let _main = FolderLock::acquire(&d, None).unwrap();
+            std::fs::read_to_string(d.join(LOCK_FILE)).unwrap()
+        };
+        assert_eq!(
+            text,
+            format!("pid {} (results)\n", std::process::id()),
+            "the exclusive holder replaces the records"
+        );
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_folder_that_cannot_be_created_is_refused() {
+        let d = temp("blocked");
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("file"), b"").unwrap();
+        let e = format!("{:#}", FolderLock::acquire(&d.join("file/out"), None).unwrap_err());
+        assert!(e.contains("creating the output folder") && e.contains("file/out"), "{e}");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
