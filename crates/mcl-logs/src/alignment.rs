@@ -7,7 +7,7 @@
 //! the rotation minimising Σ‖bᵢ − R(φ) aᵢ‖² is φ = atan2(Σ aᵢ × bᵢ, Σ aᵢ · bᵢ), and the translation t = q̄ − R(φ) p̄.
 
 use crate::error::{LogError, LogErrorKind};
-use crate::text::{At, data_tokens, for_each_line};
+use crate::text::{At, InputLimits, data_tokens, for_each_line, open_input};
 use mcl_geometry::{Point2, Pose2};
 use serde::{Deserialize, Serialize};
 use std::io::BufRead;
@@ -80,8 +80,17 @@ impl MapAlignment {
 
 /// Parses `ALIGNMENT_derived.txt`: `#` comments, then lines `map WxH phi_deg tx_m ty_m [more numbers]`.
 pub fn parse_map_alignments(input: impl BufRead, name: &str) -> Result<Vec<MapAlignment>, LogError> {
+    parse_map_alignments_with(input, name, &InputLimits::default())
+}
+
+/// [`parse_map_alignments`] within `limits` (the longest line and the bytes read).
+pub fn parse_map_alignments_with(
+    input: impl BufRead,
+    name: &str,
+    limits: &InputLimits,
+) -> Result<Vec<MapAlignment>, LogError> {
     let mut out = Vec::new();
-    for_each_line(input, name, |line, text| {
+    for_each_line(input, name, limits, |line, text| {
         let Some(t) = data_tokens(text) else { return Ok(()) };
         let at = At { name, line };
         if t.len() < 5 {
@@ -105,12 +114,18 @@ pub fn parse_map_alignments(input: impl BufRead, name: &str) -> Result<Vec<MapAl
     Ok(out)
 }
 
-/// Reads an alignment file.
+/// Reads an alignment file (a regular file, see [`crate::open_input`]).
 pub fn read_map_alignments_file(path: impl AsRef<Path>) -> Result<Vec<MapAlignment>, LogError> {
+    read_map_alignments_file_with(path, &InputLimits::default())
+}
+
+/// [`read_map_alignments_file`] within `limits`.
+pub fn read_map_alignments_file_with(
+    path: impl AsRef<Path>,
+    limits: &InputLimits,
+) -> Result<Vec<MapAlignment>, LogError> {
     let path = path.as_ref();
-    let name = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|e| LogError::whole(&name, LogErrorKind::Io(e)))?;
-    parse_map_alignments(std::io::BufReader::new(file), &name)
+    parse_map_alignments_with(open_input(path)?, &path.display().to_string(), limits)
 }
 
 #[cfg(test)]

@@ -29,7 +29,7 @@ use crate::error::{LogError, LogErrorKind};
 use crate::model::{
     LaserOffset, LaserScan, Log, LogEvent, LogSummary, OdomReading, TimeOrderCheck, TimeOrderPolicy, Velocity,
 };
-use crate::text::{At, RangeRule, data_tokens, for_each_line};
+use crate::text::{At, InputLimits, RangeRule, data_tokens, for_each_line, open_input};
 use mcl_geometry::Pose2;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -78,6 +78,9 @@ pub struct CarmenConfig {
     pub flaser_angles: FlaserAngles,
     /// Where each scan's laser mounting offset comes from.
     pub laser_offset: LaserOffset,
+    /// Bounds on the longest line and on the bytes read (after decompression).
+    #[serde(default)]
+    pub limits: InputLimits,
 }
 
 impl Default for CarmenConfig {
@@ -88,6 +91,7 @@ impl Default for CarmenConfig {
             max_range: DEFAULT_MAX_RANGE,
             flaser_angles: FlaserAngles::Convention,
             laser_offset: LaserOffset::FromPoses,
+            limits: InputLimits::default(),
         }
     }
 }
@@ -153,12 +157,11 @@ pub fn parse_carmen_bytes(bytes: &[u8], name: &str, config: &CarmenConfig) -> Re
     parse_carmen(bytes, name, config)
 }
 
-/// Reads a CARMEN log file (plain text or gzip); errors carry the file's path.
+/// Reads a CARMEN log file (plain text or gzip; a regular file, see [`crate::open_input`]); errors carry the file's
+/// path.
 pub fn read_carmen_file(path: impl AsRef<Path>, config: &CarmenConfig) -> Result<Log, LogError> {
     let path = path.as_ref();
-    let name = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|e| LogError::whole(&name, LogErrorKind::Io(e)))?;
-    parse_carmen(std::io::BufReader::new(file), &name, config)
+    parse_carmen(open_input(path)?, &path.display().to_string(), config)
 }
 
 /// Tokens after the range values of a `FLASER` line: two poses (6), ipc timestamp, host, logger timestamp.
@@ -179,7 +182,7 @@ impl CarmenReader {
     pub fn parse(&self, input: impl BufRead, name: &str) -> Result<Log, LogError> {
         let mut log = Log::default();
         let mut order = TimeOrderCheck::new(self.config.time_order);
-        for_each_line(input, name, |line_no, text| {
+        for_each_line(input, name, &self.config.limits, |line_no, text| {
             let at = At { name, line: line_no };
             log.summary.n_lines += 1;
             let Some(tokens) = data_tokens(text) else {

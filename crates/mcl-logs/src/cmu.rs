@@ -15,7 +15,7 @@
 use crate::carmen::{DEFAULT_MAX_RANGE, laser_offset, skip};
 use crate::error::{LogError, LogErrorKind};
 use crate::model::{LaserOffset, LaserScan, Log, LogEvent, OdomReading, TimeOrderCheck, TimeOrderPolicy};
-use crate::text::{At, RangeRule, data_tokens, for_each_line};
+use crate::text::{At, InputLimits, RangeRule, data_tokens, for_each_line, open_input};
 use mcl_geometry::Pose2;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -45,6 +45,9 @@ pub struct CmuConfig {
     pub laser_offset: LaserOffset,
     /// What to do when a timestamp goes backwards.
     pub time_order: TimeOrderPolicy,
+    /// Bounds on the longest line and on the bytes read (after decompression).
+    #[serde(default)]
+    pub limits: InputLimits,
 }
 
 impl Default for CmuConfig {
@@ -56,6 +59,7 @@ impl Default for CmuConfig {
             max_range: DEFAULT_MAX_RANGE,
             laser_offset: LaserOffset::FromPoses,
             time_order: TimeOrderPolicy::Warn,
+            limits: InputLimits::default(),
         }
     }
 }
@@ -106,12 +110,10 @@ pub fn parse_cmu(input: impl BufRead, name: &str, config: &CmuConfig) -> Result<
     config.validate()?.parse(input, name)
 }
 
-/// Reads a CMU log file; errors carry the file's path.
+/// Reads a CMU log file (a regular file, see [`crate::open_input`]); errors carry the file's path.
 pub fn read_cmu_file(path: impl AsRef<Path>, config: &CmuConfig) -> Result<Log, LogError> {
     let path = path.as_ref();
-    let name = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|e| LogError::whole(&name, LogErrorKind::Io(e)))?;
-    parse_cmu(std::io::BufReader::new(file), &name, config)
+    parse_cmu(open_input(path)?, &path.display().to_string(), config)
 }
 
 impl CmuReader {
@@ -124,7 +126,7 @@ impl CmuReader {
     pub fn parse(&self, input: impl BufRead, name: &str) -> Result<Log, LogError> {
         let mut log = Log::default();
         let mut order = TimeOrderCheck::new(self.config.time_order);
-        for_each_line(input, name, |line_no, text| {
+        for_each_line(input, name, &self.config.limits, |line_no, text| {
             let at = At { name, line: line_no };
             log.summary.n_lines += 1;
             let Some(tokens) = data_tokens(text) else {

@@ -90,6 +90,25 @@ pub enum LogErrorKind {
     /// A value is a number but outside what the field allows.
     #[error("{0}")]
     Invalid(String),
+    /// A line is longer than [`crate::InputLimits::line_bytes`]; the reader stopped after the limit.
+    #[error("the line is longer than the limit of {max} bytes per line (more than {max} bytes read)")]
+    LineTooLong {
+        /// The limit in force, in bytes.
+        max: u64,
+    },
+    /// The input holds more than [`crate::InputLimits::input_bytes`] (after decompression); the reader stopped
+    /// after the limit.
+    #[error("the input holds more than the limit of {max} bytes (counted after decompression)")]
+    TooLarge {
+        /// The limit in force, in bytes.
+        max: u64,
+    },
+    /// The input path is not a regular file (a FIFO, a socket, a device, a folder): it is refused before it is opened.
+    #[error("not a regular file ({kind})")]
+    NotRegularFile {
+        /// What it is (`a FIFO`, `a character device`, ...).
+        kind: &'static str,
+    },
     /// A reader or writer configuration value is not acceptable.
     #[error("configuration: {0}")]
     Config(String),

@@ -11,7 +11,8 @@
 //!   convergence time, and rigid alignment.
 //!
 //! Parsers take a reader (or bytes) and a name used in error messages; gzip input is detected by its magic bytes;
-//! `read_*_file` functions open files. Bad input is a [`LogError`] naming the input, the line and the field; no
+//! `read_*_file` functions open files, regular files only ([`open_input`]: a FIFO or a device is refused before it
+//! is opened). Every reader works within [`InputLimits`] (the longest line, the bytes read after decompression). Bad input is a [`LogError`] naming the input, the line and the field; no
 //! input makes a reader panic. Units are metres, radians and seconds; a laser reading without a return is
 //! `f64::INFINITY` and the scan keeps the sensor's maximum range.
 //!
@@ -54,7 +55,10 @@ mod text;
 pub mod trajectory;
 pub mod writer;
 
-pub use alignment::{MapAlignment, fit_rigid_2d, parse_map_alignments, read_map_alignments_file};
+pub use alignment::{
+    MapAlignment, fit_rigid_2d, parse_map_alignments, parse_map_alignments_with, read_map_alignments_file,
+    read_map_alignments_file_with,
+};
 pub use carmen::{
     CarmenConfig, CarmenReader, DEFAULT_MAX_RANGE, FlaserAngles, NO_RETURN_CODE, TimestampSource, flaser_beam_angles,
     parse_carmen, parse_carmen_bytes, read_carmen_file,
@@ -71,10 +75,11 @@ pub use model::{
     LaserOffset, LaserScan, Log, LogEvent, LogSummary, OdomReading, ScanStep, ScanSteps, TimeOrderPolicy, TimeReversal,
     Velocity,
 };
-pub use text::{GZIP_MAGIC, maybe_gunzip};
+pub use text::{GZIP_MAGIC, InputLimits, first_data_line, maybe_gunzip, open_input};
 pub use trajectory::{
     Covariance3, FilterStats, INTEL_TIME_OFFSET, InterpolationError, JoinRow, JoinTable, Relation, Trajectory,
-    TrajectoryPoint, parse_join_table, parse_relations, parse_trajectory, parse_tum, read_join_file,
-    read_relations_file, read_trajectory_file, read_tum_file, write_trajectory, write_tum,
+    TrajectoryPoint, parse_join_table, parse_join_table_with, parse_relations, parse_relations_with, parse_trajectory,
+    parse_trajectory_with, parse_tum, parse_tum_with, read_join_file, read_relations_file, read_trajectory_file,
+    read_tum_file, write_trajectory, write_tum,
 };
 pub use writer::{CarmenWriter, CarmenWriterConfig, follows_flaser_convention};

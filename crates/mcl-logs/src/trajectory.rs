@@ -17,7 +17,7 @@
 
 use crate::error::{LogError, LogErrorKind};
 use crate::model::{LaserScan, Log, LogEvent};
-use crate::text::{At, data_tokens, for_each_line};
+use crate::text::{At, InputLimits, data_tokens, for_each_line, open_input};
 use mcl_geometry::Pose2;
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, Write};
@@ -140,9 +140,7 @@ impl Trajectory {
 }
 
 fn open(path: &Path) -> Result<(std::io::BufReader<std::fs::File>, String), LogError> {
-    let name = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|e| LogError::whole(&name, LogErrorKind::Io(e)))?;
-    Ok((std::io::BufReader::new(file), name))
+    Ok((open_input(path)?, path.display().to_string()))
 }
 
 fn pose_at(tokens: &[&str], names: [&str; 3], at: At) -> Result<Pose2, LogError> {
@@ -152,8 +150,13 @@ fn pose_at(tokens: &[&str], names: [&str; 3], at: At) -> Result<Pose2, LogError>
 /// Parses the text trajectory format (4, 6 or 12 columns per line). Timestamps and poses must be finite; ESS and
 /// covariance may be any number (NaN included), as a filter in trouble writes them.
 pub fn parse_trajectory(input: impl BufRead, name: &str) -> Result<Trajectory, LogError> {
+    parse_trajectory_with(input, name, &InputLimits::default())
+}
+
+/// [`parse_trajectory`] within `limits` (the longest line and the bytes read).
+pub fn parse_trajectory_with(input: impl BufRead, name: &str, limits: &InputLimits) -> Result<Trajectory, LogError> {
     let mut out = Trajectory::default();
-    for_each_line(input, name, |line, text| {
+    for_each_line(input, name, limits, |line, text| {
         let Some(t) = data_tokens(text) else { return Ok(()) };
         let at = At { name, line };
         if !matches!(t.len(), 4 | 6 | 12) {
@@ -211,8 +214,13 @@ pub fn write_trajectory(mut out: impl Write, trajectory: &Trajectory) -> std::io
 /// quaternion, `atan2(2(qw qz + qx qy), 1 − 2(qy² + qz²))`. The quaternion need not be normalised but must not be
 /// zero; tz, roll and pitch are dropped.
 pub fn parse_tum(input: impl BufRead, name: &str) -> Result<Trajectory, LogError> {
+    parse_tum_with(input, name, &InputLimits::default())
+}
+
+/// [`parse_tum`] within `limits` (the longest line and the bytes read).
+pub fn parse_tum_with(input: impl BufRead, name: &str, limits: &InputLimits) -> Result<Trajectory, LogError> {
     let mut out = Trajectory::default();
-    for_each_line(input, name, |line, text| {
+    for_each_line(input, name, limits, |line, text| {
         let Some(t) = data_tokens(text) else { return Ok(()) };
         let at = At { name, line };
         if t.len() != 8 {
@@ -385,9 +393,14 @@ impl JoinTable {
 /// Parses a join file. The layout is taken from the first data line, 8 columns (with the raw scan index, CSAIL) or
 /// 7 (without, Intel), and every line must have it.
 pub fn parse_join_table(input: impl BufRead, name: &str) -> Result<JoinTable, LogError> {
+    parse_join_table_with(input, name, &InputLimits::default())
+}
+
+/// [`parse_join_table`] within `limits` (the longest line and the bytes read).
+pub fn parse_join_table_with(input: impl BufRead, name: &str, limits: &InputLimits) -> Result<JoinTable, LogError> {
     let mut table = JoinTable::default();
     let mut width: Option<usize> = None;
-    for_each_line(input, name, |line, text| {
+    for_each_line(input, name, limits, |line, text| {
         let Some(t) = data_tokens(text) else { return Ok(()) };
         let at = At { name, line };
         let w = *width.get_or_insert(t.len());
@@ -436,8 +449,13 @@ pub struct Relation {
 
 /// Parses a relations file (`t1 t2 x y z roll pitch yaw`, 8 columns, `#` comments).
 pub fn parse_relations(input: impl BufRead, name: &str) -> Result<Vec<Relation>, LogError> {
+    parse_relations_with(input, name, &InputLimits::default())
+}
+
+/// [`parse_relations`] within `limits` (the longest line and the bytes read).
+pub fn parse_relations_with(input: impl BufRead, name: &str, limits: &InputLimits) -> Result<Vec<Relation>, LogError> {
     let mut out = Vec::new();
-    for_each_line(input, name, |line, text| {
+    for_each_line(input, name, limits, |line, text| {
         let Some(t) = data_tokens(text) else { return Ok(()) };
         let at = At { name, line };
         if t.len() != 8 {
