@@ -17,7 +17,7 @@
 //! may come before and after the rows but not between them; trailing whitespace and `\r` are ignored.
 
 use crate::error::MapError;
-use crate::io::read_text;
+use crate::io::{ReadLimits, read_text};
 use crate::yaml::float_text;
 use mcl_geometry::{Grid, GridGeometry, Occupancy, OccupancyGrid, Pose2};
 use std::path::Path;
@@ -152,7 +152,8 @@ pub fn parse_ascii_map(text: &str) -> Result<OccupancyGrid, MapError> {
 /// Loads an ASCII map file.
 pub fn load_ascii_map(path: impl AsRef<Path>) -> Result<OccupancyGrid, MapError> {
     let path = path.as_ref();
-    parse_ascii_map(&read_text(path, FORMAT)?).map_err(|e| e.in_file(path))
+    parse_ascii_map(&read_text(path, FORMAT, ReadLimits::DEFAULT_INPUT_BYTES, "input_bytes")?)
+        .map_err(|e| e.in_file(path))
 }
 
 /// Writes an occupancy grid as an ASCII map with both header lines; [`parse_ascii_map`] reads it back exactly

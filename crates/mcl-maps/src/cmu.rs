@@ -15,7 +15,7 @@
 //! Input may be plain text or gzip (`wean.dat.gz`), recognised by the gzip magic bytes `1f 8b`.
 
 use crate::error::{MapError, format_error};
-use crate::io::read_file;
+use crate::io::{ReadLimits, read_limited};
 use mcl_geometry::{Grid, GridGeometry, Occupancy, OccupancyGrid, Pose2};
 use std::io::Read;
 use std::path::Path;
@@ -120,10 +120,15 @@ pub fn parse_cmu_map_with(bytes: &[u8], thresholds: &CmuThresholds) -> Result<Cm
     }
 }
 
-/// Loads a CMU map file (plain or gzip) with the default thresholds.
+/// Loads a CMU map file (plain or gzip) with the default thresholds and [`ReadLimits`].
 pub fn load_cmu_map(path: impl AsRef<Path>) -> Result<CmuMap, MapError> {
+    load_cmu_map_with(path, &ReadLimits::default())
+}
+
+/// [`load_cmu_map`] with the file's size bounded by `limits.input_bytes` (a regular file only).
+pub fn load_cmu_map_with(path: impl AsRef<Path>, limits: &ReadLimits) -> Result<CmuMap, MapError> {
     let path = path.as_ref();
-    parse_cmu_map(&read_file(path)?).map_err(|e| e.in_file(path))
+    parse_cmu_map(&read_limited(path, limits.input_bytes, "input_bytes")?).map_err(|e| e.in_file(path))
 }
 
 fn ascii(token: &[u8]) -> String {

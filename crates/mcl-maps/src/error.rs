@@ -107,6 +107,36 @@ pub enum MapError {
         /// The geometry error (shown in the message, so not also a source: a chain would print it twice).
         error: GridError,
     },
+    /// An input path is not a regular file (a FIFO, a socket, a device, a folder): it is refused before it is opened,
+    /// since opening a FIFO blocks until a writer appears and a device such as `/dev/zero` never ends.
+    #[error("{}: not a regular file ({kind})", Shown(path))]
+    NotRegularFile {
+        /// The file.
+        path: PathBuf,
+        /// What it is (`a FIFO`, `a character device`, ...).
+        kind: &'static str,
+    },
+    /// An input is larger than a [`crate::ReadLimits`] bound: a file of more bytes, an image of more pixels. It is
+    /// refused before the bulk of it is read or decoded.
+    #[error(
+        "{}: {what}: {} the limit of {max} {unit}",
+        Shown(path),
+        value.map_or_else(|| "more than".to_string(), |v| format!("{v} {unit} is above"))
+    )]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// What is measured (`file size`, `image of 20000 × 20000 pixels`).
+        what: String,
+        /// The name of the bound, a field of [`crate::ReadLimits`] (`text_bytes`, `input_bytes`, `image_pixels`).
+        limit: &'static str,
+        /// The bound in force.
+        max: u64,
+        /// The size found, when it is known (`None`: more than `max` was seen and reading stopped).
+        value: Option<u64>,
+        /// The unit (`bytes`, `pixels`).
+        unit: &'static str,
+    },
     /// A value to be written cannot be represented in the file (for example a non-finite brightness).
     #[error("{}: {message}", Shown(path))]
     Value {
@@ -130,6 +160,8 @@ impl MapError {
             | MapError::Image { path, .. }
             | MapError::NoFreeSpace { path, .. }
             | MapError::Grid { path, .. }
+            | MapError::NotRegularFile { path, .. }
+            | MapError::TooLarge { path, .. }
             | MapError::Value { path, .. } => path,
         };
         if slot.as_os_str().is_empty() {
@@ -149,6 +181,8 @@ impl MapError {
             | MapError::Image { path, .. }
             | MapError::NoFreeSpace { path, .. }
             | MapError::Grid { path, .. }
+            | MapError::NotRegularFile { path, .. }
+            | MapError::TooLarge { path, .. }
             | MapError::Value { path, .. } => path,
         }
     }

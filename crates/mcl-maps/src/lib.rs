@@ -36,11 +36,11 @@ mod yaml;
 
 pub use ascii::{load_ascii_map, parse_ascii_map, write_ascii_map};
 pub use builtin::{museum, museum_ceiling, office, office_symmetric_pose};
-pub use cmu::{CmuMap, CmuMapMeta, CmuThresholds, load_cmu_map, parse_cmu_map, parse_cmu_map_with};
+pub use cmu::{CmuMap, CmuMapMeta, CmuThresholds, load_cmu_map, load_cmu_map_with, parse_cmu_map, parse_cmu_map_with};
 pub use error::MapError;
-pub use io::atomic_write;
+pub use io::{ReadLimits, atomic_write, read_limited, require_regular_file};
 pub use mosaic::{MosaicMeta, encode_mosaic, load_mosaic, parse_mosaic_yaml, save_mosaic};
-pub use raster::{Raster, decode_image, decode_png, parse_pgm};
+pub use raster::{Raster, decode_image, decode_image_with, decode_png, parse_pgm, parse_pgm_with};
 pub use ros::{
     MapMode, RosLoadOptions, RosMap, RosMapMeta, RosSaveOptions, encode_ros_map, load_ros_map, load_ros_map_with,
     parse_ros_yaml, parse_ros_yaml_with, ros_map_from_raster, save_ros_map, save_ros_map_with,

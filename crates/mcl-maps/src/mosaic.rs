@@ -14,7 +14,7 @@
 //! and the sidecar, each written atomically.
 
 use crate::error::MapError;
-use crate::io::{read_file, read_text, write_atomic};
+use crate::io::{ReadLimits, read_file, read_text, write_atomic};
 use crate::raster::{Raster, decode_image, encode_png_grey};
 use crate::yaml::{Doc, UnknownFields, float_text, resolve_image, string_text};
 use mcl_geometry::{Grid, GridGeometry, Pose2};
@@ -57,7 +57,8 @@ pub fn mosaic_from_raster(raster: &Raster, meta: &MosaicMeta) -> Result<Grid<f32
 /// Loads a ceiling mosaic from its sidecar YAML file and the image it names.
 pub fn load_mosaic(yaml_path: impl AsRef<Path>) -> Result<Grid<f32>, MapError> {
     let yaml_path = yaml_path.as_ref();
-    let meta = parse_mosaic_yaml(&read_text(yaml_path, "YAML")?, yaml_path)?;
+    let limits = ReadLimits::default();
+    let meta = parse_mosaic_yaml(&read_text(yaml_path, "YAML", limits.text_bytes, "text_bytes")?, yaml_path)?;
     let raster = decode_image(&read_file(&meta.image)?).map_err(|e| e.in_file(&meta.image))?;
     mosaic_from_raster(&raster, &meta)
 }

@@ -9,6 +9,7 @@
 //! `P` and a digit.
 
 use crate::error::{MapError, format_error, image_error};
+use crate::io::ReadLimits;
 
 /// A decoded image: `height` rows of `width` pixels of `channels` samples each, every sample in `0..=maxval`.
 ///
@@ -109,12 +110,22 @@ impl Raster {
     }
 }
 
-/// Decodes a PNG or Netpbm image, recognised from its first bytes.
+/// Decodes a PNG or Netpbm image, recognised from its first bytes, of at most the default
+/// [`crate::ReadLimits::image_pixels`].
 pub fn decode_image(bytes: &[u8]) -> Result<Raster, MapError> {
+    decode_image_with(bytes, ReadLimits::DEFAULT_IMAGE_PIXELS)
+}
+
+/// [`decode_image`] of an image of at most `max_pixels` pixels (width × height), checked from the header before
+/// anything is decoded or allocated ([`MapError::TooLarge`] naming the bound `image_pixels`).
+pub fn decode_image_with(bytes: &[u8], max_pixels: u64) -> Result<Raster, MapError> {
     if bytes.starts_with(PNG_SIGNATURE) {
+        if let Some((width, height)) = png_size(bytes) {
+            check_pixels(width.into(), height.into(), max_pixels)?;
+        }
         decode_png(bytes)
     } else if bytes.first() == Some(&b'P') && bytes.get(1).is_some_and(u8::is_ascii_digit) {
-        parse_pgm(bytes)
+        parse_pgm_with(bytes, max_pixels)
     } else {
         let head: Vec<String> = bytes.iter().take(8).map(|b| format!("{b:02x}")).collect();
         Err(image_error(
@@ -128,6 +139,33 @@ pub fn decode_image(bytes: &[u8]) -> Result<Raster, MapError> {
 }
 
 const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+
+/// The width and height of a PNG image from its header: the first chunk must be `IHDR`, whose data starts with the
+/// width and the height, 4 big-endian bytes each (PNG specification §11.2.2). `None` when the header is not there;
+/// the decoder then reports what is wrong.
+fn png_size(bytes: &[u8]) -> Option<(u32, u32)> {
+    if bytes.get(12..16)? != b"IHDR" {
+        return None;
+    }
+    let word = |at: usize| bytes.get(at..at + 4).map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]));
+    Some((word(16)?, word(20)?))
+}
+
+/// Refuses an image of more than `max_pixels` pixels.
+fn check_pixels(width: u64, height: u64, max_pixels: u64) -> Result<(), MapError> {
+    let pixels = width.saturating_mul(height);
+    if pixels <= max_pixels {
+        return Ok(());
+    }
+    Err(MapError::TooLarge {
+        path: Default::default(),
+        what: format!("image of {width} × {height} pixels"),
+        limit: "image_pixels",
+        max: max_pixels,
+        value: Some(pixels),
+        unit: "pixels",
+    })
+}
 
 /// Netpbm whitespace (the `isspace` set of the Netpbm specification).
 fn is_pnm_space(b: u8) -> bool {
@@ -207,6 +245,11 @@ const MAX_SIDE: u64 = 1 << 24;
 /// Errors name the line of the offending token; `P7` (PAM), which `image`'s `GrayImage::save("x.pgm")` writes and
 /// ROS cannot read, and the bitmaps `P1`/`P4` are rejected with a message saying so.
 pub fn parse_pgm(bytes: &[u8]) -> Result<Raster, MapError> {
+    parse_pgm_with(bytes, ReadLimits::DEFAULT_IMAGE_PIXELS)
+}
+
+/// [`parse_pgm`] of an image of at most `max_pixels` pixels, checked from the header before the samples are read.
+pub fn parse_pgm_with(bytes: &[u8], max_pixels: u64) -> Result<Raster, MapError> {
     let magic = bytes.get(..2).unwrap_or(bytes);
     let (plain, channels) = match magic {
         b"P2" => (true, 1u8),
@@ -242,6 +285,7 @@ pub fn parse_pgm(bytes: &[u8]) -> Result<Raster, MapError> {
     if maxval == 0 {
         return Err(format_error("PGM", Some(mline), "maxval must be between 1 and 65535, got 0"));
     }
+    check_pixels(width, height, max_pixels)?;
     let (width, height, maxval) = (width as usize, height as usize, maxval as u16);
     let Some(n_samples) = width.checked_mul(height).and_then(|n| n.checked_mul(channels as usize)) else {
         return Err(format_error("PGM", Some(hline), format!("{width} × {height} pixels are too many")));
@@ -445,6 +489,51 @@ mod tests {
     fn binary_sample_above_maxval_is_an_error() {
         let text = err_text(b"P5 2 1 100\n\x05\xff");
         assert!(text.contains("sample 255 at row 0, column 1 exceeds maxval 100"), "{text}");
+    }
+
+    /// A PNG whose header claims `width × height` pixels: a 1 × 1 grey image with its IHDR patched (and the chunk's
+    /// CRC recomputed), a few dozen bytes.
+    fn png_claiming(width: u32, height: u32) -> Vec<u8> {
+        let mut png = encode_png_grey(1, 1, &[0]).unwrap();
+        png[16..20].copy_from_slice(&width.to_be_bytes());
+        png[20..24].copy_from_slice(&height.to_be_bytes());
+        let crc = crc32(&png[12..29]);
+        png[29..33].copy_from_slice(&crc.to_be_bytes());
+        png
+    }
+
+    /// CRC-32 (ISO 3309, the one of PNG chunks), bit by bit.
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = 0xffff_ffffu32;
+        for &b in bytes {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 == 1 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+        }
+        !c
+    }
+
+    #[test]
+    fn images_of_more_pixels_than_the_limit_are_refused_from_the_header() {
+        let big = png_claiming(20_000, 20_000);
+        assert!(big.len() < 100);
+        let e = decode_image(&big).unwrap_err();
+        assert!(matches!(e, MapError::TooLarge { limit: "image_pixels", value: Some(400_000_000), .. }), "{e:?}");
+        assert_eq!(
+            e.to_string(),
+            "<input>: image of 20000 × 20000 pixels: 400000000 pixels is above the limit of 250000000 pixels"
+        );
+        // The patched header is otherwise valid: below a raised limit the decoder gets it (and finds the data short).
+        let small = png_claiming(3, 2);
+        assert!(!matches!(decode_image_with(&small, 6).unwrap_err(), MapError::TooLarge { .. }));
+        assert!(matches!(decode_image_with(&small, 5).unwrap_err(), MapError::TooLarge { max: 5, .. }));
+        let pgm = b"P5\n3 2\n255\n\x00\x01\x02\x03\x04\x05";
+        assert!(decode_image_with(pgm, 6).is_ok());
+        let e = decode_image_with(pgm, 5).unwrap_err().to_string();
+        assert_eq!(e, "<input>: image of 3 × 2 pixels: 6 pixels is above the limit of 5 pixels");
+        let e = parse_pgm(b"P5 16000000 16000000 255\n").unwrap_err();
+        assert!(matches!(e, MapError::TooLarge { limit: "image_pixels", .. }), "{e:?}");
     }
 
     #[test]

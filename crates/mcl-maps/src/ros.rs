@@ -43,8 +43,8 @@
 //! read back to the same grid: 254 gives p = 0.004 < 0.196, 205 gives p = 0.196078… (unknown), 0 gives p = 1.
 
 use crate::error::MapError;
-use crate::io::{read_file, read_text, write_atomic};
-use crate::raster::{Raster, decode_image, encode_pgm};
+use crate::io::{ReadLimits, read_limited, read_text, write_atomic};
+use crate::raster::{Raster, decode_image_with, encode_pgm};
 use crate::yaml::{Doc, UnknownFields, float_text, resolve_image, string_text};
 use mcl_geometry::{Grid, GridGeometry, Occupancy, OccupancyGrid, Pose2};
 use std::path::{Path, PathBuf};
@@ -77,6 +77,9 @@ impl MapMode {
 pub struct RosLoadOptions {
     /// What to do with YAML keys map_server does not define (default: error).
     pub unknown_fields: UnknownFields,
+    /// Bounds on the YAML file's size, the image file's size and the image's pixels (checked from its header
+    /// before it is decoded).
+    pub limits: ReadLimits,
 }
 
 /// The contents of a ROS map YAML file, validated.
@@ -227,10 +230,11 @@ pub fn load_ros_map(yaml_path: impl AsRef<Path>) -> Result<RosMap, MapError> {
 /// [`load_ros_map`] with options.
 pub fn load_ros_map_with(yaml_path: impl AsRef<Path>, options: &RosLoadOptions) -> Result<RosMap, MapError> {
     let yaml_path = yaml_path.as_ref();
-    let text = read_text(yaml_path, "YAML")?;
+    let limits = &options.limits;
+    let text = read_text(yaml_path, "YAML", limits.text_bytes, "text_bytes")?;
     let meta = parse_ros_yaml_with(&text, yaml_path, options)?;
-    let bytes = read_file(&meta.image)?;
-    let raster = decode_image(&bytes).map_err(|e| e.in_file(&meta.image))?;
+    let bytes = read_limited(&meta.image, limits.input_bytes, "input_bytes")?;
+    let raster = decode_image_with(&bytes, limits.image_pixels).map_err(|e| e.in_file(&meta.image))?;
     ros_map_from_raster(&raster, meta)
 }
 

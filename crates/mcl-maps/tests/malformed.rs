@@ -158,7 +158,7 @@ fn unknown_fields_can_be_warnings() {
     let dir = scratch_dir();
     std::fs::write(dir.join("m.yaml"), GOOD_YAML.to_owned() + "map_name: lab\n").unwrap();
     std::fs::write(dir.join("m.pgm"), GOOD_PGM).unwrap();
-    let options = RosLoadOptions { unknown_fields: UnknownFields::Warn };
+    let options = RosLoadOptions { unknown_fields: UnknownFields::Warn, ..RosLoadOptions::default() };
     let map = load_ros_map_with(dir.join("m.yaml"), &options).unwrap();
     assert_eq!(map.meta.warnings.len(), 1);
     assert!(map.meta.warnings[0].contains("m.yaml:7: unknown field 'map_name'"), "{:?}", map.meta.warnings);
