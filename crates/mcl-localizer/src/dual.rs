@@ -350,8 +350,14 @@ impl RealDual {
 
     /// Reads a sampler saved by [`RealDual::save`] for this map and training configuration; a file made for another
     /// map or configuration is refused.
+    /// A path that is not a regular file (a FIFO, a device) is refused before it is opened.
     pub fn load(path: &Path, map: &OccupancyGrid, training: &DualTraining) -> Result<Self, DualError> {
         training.check()?;
+        if let Err(mcl_maps::MapError::NotRegularFile { kind, .. }) = mcl_maps::require_regular_file(path) {
+            let source = std::io::Error::other(format!("not a regular file ({kind})"));
+            let e = mcl_density_tree::PersistError::Io { path: Some(path.to_path_buf()), source };
+            return Err(LearnedDualError::Persist(e).into());
+        }
         let sampler = match training.sampler {
             DualSamplerKind::Neighbour => {
                 Either::Left(load_neighbour_dual_from_path(path, map, &training.neighbour_config())?)
@@ -587,6 +593,7 @@ mod tests {
 pub fn describe_file(file: &Path, map: Option<&OccupancyGrid>) -> Result<Vec<(&'static str, String)>, crate::Error> {
     use mcl_density_tree::persist::read_header;
     use mcl_density_tree::{NeighbourSampler, load_sampler};
+    mcl_maps::require_regular_file(file)?;
     let open = || {
         std::fs::File::open(file).map(std::io::BufReader::new).map_err(|source| crate::Error::Io {
             path: file.to_path_buf(),

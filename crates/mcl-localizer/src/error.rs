@@ -30,10 +30,22 @@ pub enum Error {
     },
     /// A log or trajectory did not parse.
     #[error(transparent)]
-    Log(#[from] mcl_logs::LogError),
+    Log(mcl_logs::LogError),
     /// A map did not load.
     #[error(transparent)]
-    Map(#[from] mcl_maps::MapError),
+    Map(mcl_maps::MapError),
+    /// An input file is larger than a limit of [`crate::limits`]: the reader's message (naming the file, the limit and
+    /// the size, or "more than") and how to raise the limit with `MCL_LIMITS`.
+    #[error("{message}")]
+    InputLimit {
+        /// The limit.
+        limit: crate::limits::Limit,
+        /// The whole message.
+        message: String,
+    },
+    /// A limit of [`crate::limits`] is malformed (`MCL_LIMITS`) or refused a value.
+    #[error(transparent)]
+    Limits(#[from] crate::limits::LimitError),
     /// A parameter was refused.
     #[error(transparent)]
     Params(#[from] crate::params::ParamsError),
@@ -60,6 +72,38 @@ pub enum Error {
     /// The replay cannot go on (no scan to replay, an estimate that is not finite, a missing sampler).
     #[error("{0}")]
     Run(String),
+}
+
+impl Error {
+    fn input_limit(limit: crate::limits::Limit, refusal: impl std::fmt::Display) -> Self {
+        Error::InputLimit { limit, message: format!("{refusal} {}", crate::limits::raise_hint(limit)) }
+    }
+}
+
+/// A log reader's error; a refusal by a limit says how to raise it.
+impl From<mcl_logs::LogError> for Error {
+    fn from(e: mcl_logs::LogError) -> Self {
+        use crate::limits::Limit;
+        use mcl_logs::LogErrorKind as K;
+        match e.kind {
+            K::LineTooLong { .. } => Error::input_limit(Limit::LineBytes, e),
+            K::TooLarge { .. } => Error::input_limit(Limit::InputBytes, e),
+            _ => Error::Log(e),
+        }
+    }
+}
+
+/// A map reader's error; a refusal by a limit says how to raise it.
+impl From<mcl_maps::MapError> for Error {
+    fn from(e: mcl_maps::MapError) -> Self {
+        match &e {
+            mcl_maps::MapError::TooLarge { limit, .. } => match crate::limits::Limit::from_name(limit) {
+                Some(limit) => Error::input_limit(limit, e),
+                None => Error::Map(e),
+            },
+            _ => Error::Map(e),
+        }
+    }
 }
 
 /// The localiser's result type.

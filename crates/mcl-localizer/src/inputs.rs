@@ -1,15 +1,18 @@
 //! Reading the inputs of the real-data commands: logs (CARMEN or CMU, the format sniffed from the first message),
 //! maps (ROS map_server YAML, or the CMU `.dat` map), reference trajectories (join files, trajectory files, TUM
 //! files, or a corrected CARMEN log), frame transforms and initial-pose specifications. Every error names the file
-//! and, where the readers know it, the line.
+//! and, where the readers know it, the line. Input files must be regular files (a FIFO or a device is refused
+//! before it is opened), and every reader works within the input limits of [`crate::limits`] (`line_bytes`,
+//! `input_bytes`, `image_pixels`, `text_bytes`).
 
 use crate::error::{Error, Result};
+use crate::limits;
 use mcl_geometry::{OccupancyGrid, Pose2};
 use mcl_logs::{
-    CarmenConfig, CmuConfig, Log, Trajectory, maybe_gunzip, parse_join_table, parse_trajectory, parse_tum,
-    read_carmen_file, read_cmu_file, read_map_alignments_file,
+    CarmenConfig, CmuConfig, Log, Trajectory, first_data_line, open_input, parse_join_table_with,
+    parse_trajectory_with, parse_tum_with, read_carmen_file, read_cmu_file, read_map_alignments_file_with,
 };
-use std::io::{BufRead, BufReader, Read};
+use mcl_maps::RosLoadOptions;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -44,20 +47,12 @@ impl FromStr for LogFormat {
     }
 }
 
-/// The first lines of a file, decompressed if it is gzip.
-fn head_lines(path: &Path, max_lines: usize) -> Result<Vec<String>> {
-    let io = |action| move |source| Error::Io { path: path.to_path_buf(), action, source };
-    let file = std::fs::File::open(path).map_err(io("open"))?;
-    let reader = maybe_gunzip(BufReader::new(file)).map_err(io("read"))?;
-    let mut out = Vec::new();
-    for line in reader.take(1 << 20).split(b'\n') {
-        let line = line.map_err(io("read"))?;
-        out.push(String::from_utf8_lossy(&line).into_owned());
-        if out.len() >= max_lines {
-            break;
-        }
-    }
-    Ok(out)
+/// The first data line of a file (neither blank nor a `#` comment), decompressed if it is gzip, with its number
+/// and the number of lines read: any number of comment lines may come first, within the limits of `line_bytes` and
+/// `input_bytes`.
+fn first_line(path: &Path) -> Result<(Option<(usize, String)>, usize)> {
+    let name = path.display().to_string();
+    Ok(first_data_line(open_input(path)?, &name, &limits::input_limits()?)?)
 }
 
 /// CARMEN message names this program recognises when sniffing (the reader skips other types).
@@ -81,30 +76,32 @@ const CARMEN_MESSAGES: &[&str] = &[
 ];
 
 /// Tells the format of a log from its first message: `O` or `L` records are CMU, CARMEN message names are CARMEN.
+/// Comment and blank lines before it are skipped, however many there are (only the `line_bytes` and `input_bytes`
+/// limits bound the reading).
 pub fn sniff_log_format(path: &Path) -> Result<LogFormat> {
-    for (i, line) in head_lines(path, 2000)?.iter().enumerate() {
-        let t = line.trim();
-        if t.is_empty() || t.starts_with('#') {
-            continue;
-        }
-        let first = t.split_whitespace().next().unwrap_or("");
-        if first == "O" || first == "L" {
-            return Ok(LogFormat::Cmu);
-        }
-        if CARMEN_MESSAGES.contains(&first) {
-            return Ok(LogFormat::Carmen);
-        }
-        return Err(Error::input_at(
+    let (found, lines) = first_line(path)?;
+    let Some((line_no, t)) = found else {
+        return Err(Error::input(
             path,
-            i + 1,
-            format!(
-                "cannot tell the log format from `{}` (expected a CARMEN message such as FLASER or ODOM, or a \
-                 CMU O/L record); give --format",
-                first.chars().take(40).collect::<String>()
-            ),
+            format!("no log message: the file's {lines} lines are all blank or `#` comments (empty file?)"),
         ));
+    };
+    let first = t.split_whitespace().next().unwrap_or("");
+    if first == "O" || first == "L" {
+        return Ok(LogFormat::Cmu);
     }
-    Err(Error::input(path, "no log message in the first lines (empty file?)"))
+    if CARMEN_MESSAGES.contains(&first) {
+        return Ok(LogFormat::Carmen);
+    }
+    Err(Error::input_at(
+        path,
+        line_no,
+        format!(
+            "cannot tell the log format from `{}` (expected a CARMEN message such as FLASER or ODOM, or a CMU O/L \
+             record); give --format",
+            first.chars().take(40).collect::<String>()
+        ),
+    ))
 }
 
 /// Reads a log (format sniffed when `format` is `None`) and checks that it has laser scans. Timestamps that go
@@ -114,9 +111,10 @@ pub fn read_log(path: &Path, format: Option<LogFormat>) -> Result<(Log, LogForma
         Some(f) => f,
         None => sniff_log_format(path)?,
     };
+    let limits = limits::input_limits()?;
     let log = match format {
-        LogFormat::Carmen => read_carmen_file(path, &CarmenConfig::default()),
-        LogFormat::Cmu => read_cmu_file(path, &CmuConfig::default()),
+        LogFormat::Carmen => read_carmen_file(path, &CarmenConfig { limits, ..CarmenConfig::default() }),
+        LogFormat::Cmu => read_cmu_file(path, &CmuConfig { limits, ..CmuConfig::default() }),
     }?;
     if log.summary.n_laser == 0 {
         let skipped: Vec<String> = log.summary.skipped.iter().map(|(k, v)| format!("{v} {k}")).collect();
@@ -174,10 +172,11 @@ pub fn check_output(output: &Path, inputs: &[Option<&Path>]) -> Result<()> {
 pub fn read_map(path: &Path) -> Result<LoadedMap> {
     let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let lower = file_name.to_ascii_lowercase();
+    let limits = limits::read_limits()?;
     let grid = if lower.ends_with(".yaml") || lower.ends_with(".yml") {
-        mcl_maps::load_ros_map(path)?.grid
+        mcl_maps::load_ros_map_with(path, &RosLoadOptions { limits, ..RosLoadOptions::default() })?.grid
     } else if lower.ends_with(".dat") || lower.ends_with(".dat.gz") {
-        mcl_maps::load_cmu_map(path)?.grid
+        mcl_maps::load_cmu_map_with(path, &limits)?.grid
     } else {
         return Err(Error::input(path, "unknown map format (expected a ROS map .yaml or a CMU map .dat / .dat.gz)"));
     };
@@ -192,29 +191,21 @@ pub fn read_map(path: &Path) -> Result<LoadedMap> {
 /// corrected poses of a corrected log), a join file (7 columns, or 8 with an integer first column: the corrected
 /// poses), the trajectory format (4, 6 or 12 columns), or TUM (8 columns).
 pub fn read_reference(path: &Path) -> Result<Trajectory> {
-    let lines = head_lines(path, 200)?;
-    let first = lines
-        .iter()
-        .map(|l| l.trim())
-        .find(|l| !l.is_empty() && !l.starts_with('#'))
-        .ok_or_else(|| Error::input(path, "no data line"))?
-        .to_string();
+    let (found, _) = first_line(path)?;
+    let (_, first) = found.ok_or_else(|| Error::input(path, "no data line"))?;
     let tokens: Vec<&str> = first.split_whitespace().collect();
     let name = path.display().to_string();
     if tokens[0].chars().next().is_some_and(|c| c.is_ascii_alphabetic()) {
         let (log, _) = read_log(path, None)?;
         return Ok(Trajectory::from_poses(log.scans().map(|s| (s.timestamp, s.odom_pose))));
     }
-    let open = || -> Result<Box<dyn BufRead>> {
-        let io = |action| move |source| Error::Io { path: path.to_path_buf(), action, source };
-        let f = std::fs::File::open(path).map_err(io("open"))?;
-        maybe_gunzip(BufReader::new(f)).map_err(io("read"))
-    };
+    let limits = limits::input_limits()?;
+    let open = || -> Result<_> { Ok(open_input(path)?) };
     Ok(match tokens.len() {
-        7 => parse_join_table(open()?, &name)?.corrected(),
-        8 if tokens[0].parse::<u64>().is_ok() => parse_join_table(open()?, &name)?.corrected(),
-        8 => parse_tum(open()?, &name)?,
-        _ => parse_trajectory(open()?, &name)?,
+        7 => parse_join_table_with(open()?, &name, &limits)?.corrected(),
+        8 if tokens[0].parse::<u64>().is_ok() => parse_join_table_with(open()?, &name, &limits)?.corrected(),
+        8 => parse_tum_with(open()?, &name, &limits)?,
+        _ => parse_trajectory_with(open()?, &name, &limits)?,
     })
 }
 
@@ -277,7 +268,7 @@ impl FrameSpec {
             FrameSpec::BestFit => None,
             FrameSpec::Transform(t) => Some(*t),
             FrameSpec::MapAlignment { file, name } => {
-                let all = read_map_alignments_file(file)?;
+                let all = read_map_alignments_file_with(file, &limits::input_limits()?)?;
                 let a = all.iter().find(|a| a.is_for(name)).ok_or_else(|| {
                     let names: Vec<&str> = all.iter().map(|a| a.map.as_str()).collect();
                     Error::input(file, format!("no alignment for map `{name}` (it has {})", names.join(", ")))

@@ -1,7 +1,9 @@
 //! Limits on the sizes and counts the `mcl` program and the parameter files are given, checked before anything is
 //! allocated or computed, so that a mistyped or hostile count (`--particles 1000000000`, `dual_training_scans:
 //! 1e12`, `--size 4294967295`) is a clear error instead of an allocation failure that aborts the process, a panic
-//! or hours of work.
+//! or hours of work; and limits on the sizes of the input files, which the readers of `mcl-logs` and `mcl-maps`
+//! apply while they read ([`input_limits`] and [`read_limits`] hand them down), so that a hostile file (a line of
+//! gigabytes, a gzip bomb, a PNG header claiming 20000 × 20000 pixels) is refused after reading at most the limit.
 //!
 //! Each [`Limit`] has a name, a default ([`Limit::default_max`]) far above every real use, and can be set with the
 //! environment variable `MCL_LIMITS`: comma-separated `NAME=N` pairs, e.g. `MCL_LIMITS=particles=1e8,steps=5000000`
@@ -17,8 +19,14 @@
 //! | `steps` | 10⁶ | `mcl snapshot --length` |
 //! | `picture_side` | 16384 | `mcl render --size`, `mcl localize --render-size`, `mcl snapshot --size` |
 //! | `threads` | 1024 | `mcl experiment --threads` |
+//! | `line_bytes` | 16 MiB | the longest line of a log, reference trajectory, join or alignment file |
+//! | `input_bytes` | 1 GiB | the bytes read from one log or reference (after decompression), map image or CMU map |
+//! | `image_pixels` | 2.5·10⁸ | the pixels of a map image, from its header before decoding |
+//! | `text_bytes` | 16 MiB | the size of a parameter file or a map's YAML file |
 //!
-//! Every check also refuses 0 (`--size 0` is an error, not a picture of the smallest size).
+//! Every check also refuses 0 (`--size 0` is an error, not a picture of the smallest size). Input files must also be
+//! regular files: a FIFO, a socket or a device is refused before it is opened (opening a FIFO blocks until a writer
+//! appears; `/dev/zero` never ends).
 
 use mcl_filter::FilterParams;
 use std::fmt;
@@ -61,11 +69,31 @@ pub enum Limit {
     /// Worker threads of an experiment (`--threads`). Each reserves a stack (2 MiB of address space by default) and
     /// is started before the first run; 1024 is more than the hardware threads of all but the largest machines.
     Threads,
+    /// The longest line of a log, reference trajectory, join or alignment file, in bytes (its terminator excluded).
+    /// A line is held whole while it is parsed, and a reader without a bound reads a one-line file of gigabytes
+    /// into memory. A CARMEN scan of 10⁴ beams (the `beams` limit) is about 100 kB and the longest line of the data
+    /// folder's logs about 2 kB; the default of 16 MiB is 160 times the first.
+    LineBytes,
+    /// The bytes read from one log or reference trajectory, counted after decompression, and the size of a map image
+    /// or a CMU map file. A parsed log takes up to about 5 bytes of memory per byte of text (a range written `0 ` in
+    /// 2 bytes becomes an 8-byte number, and the list of events grows by doubling), so the default of 1 GiB keeps a
+    /// log within about 5 GB; the logs of the data folder decompress to at most 4 MB, and the largest published
+    /// CARMEN logs to tens of MB.
+    InputBytes,
+    /// The pixels (width × height) of a map image, read from its header before it is decoded. Decoding takes the
+    /// decoder's buffer (1 to 8 bytes per pixel), the 16-bit raster (2 bytes per sample) and the map's two grids (2
+    /// bytes per cell): at the default of 2.5·10⁸ (a square of 15811 pixels, 790 m on a side at 5 cm per cell),
+    /// 1.25 GB for an 8-bit grey image and about 4.5 GB for 16-bit RGBA. The maps of the data folder have below
+    /// 2·10⁶ pixels.
+    ImagePixels,
+    /// The size of a parameter file or a map's YAML file, in bytes; these files are read whole and are a few hundred
+    /// bytes to a few kB, so the default of 16 MiB is thousands of times more.
+    TextBytes,
 }
 
 impl Limit {
     /// Every limit, in the order of the documentation.
-    pub const ALL: [Limit; 7] = [
+    pub const ALL: [Limit; 11] = [
         Limit::Particles,
         Limit::TrainingScans,
         Limit::Beams,
@@ -73,6 +101,10 @@ impl Limit {
         Limit::Steps,
         Limit::PictureSide,
         Limit::Threads,
+        Limit::LineBytes,
+        Limit::InputBytes,
+        Limit::ImagePixels,
+        Limit::TextBytes,
     ];
 
     /// The name used in `MCL_LIMITS`.
@@ -85,6 +117,10 @@ impl Limit {
             Limit::Steps => "steps",
             Limit::PictureSide => "picture_side",
             Limit::Threads => "threads",
+            Limit::LineBytes => "line_bytes",
+            Limit::InputBytes => "input_bytes",
+            Limit::ImagePixels => "image_pixels",
+            Limit::TextBytes => "text_bytes",
         }
     }
 
@@ -98,6 +134,9 @@ impl Limit {
             Limit::Steps => "steps",
             Limit::PictureSide => "pixels per side",
             Limit::Threads => "threads",
+            Limit::LineBytes => "bytes per line",
+            Limit::InputBytes | Limit::TextBytes => "bytes",
+            Limit::ImagePixels => "pixels",
         }
     }
 
@@ -111,6 +150,10 @@ impl Limit {
             Limit::Steps => 1_000_000,
             Limit::PictureSide => 16_384,
             Limit::Threads => 1024,
+            Limit::LineBytes => mcl_logs::InputLimits::DEFAULT_LINE_BYTES,
+            Limit::InputBytes => mcl_logs::InputLimits::DEFAULT_INPUT_BYTES,
+            Limit::ImagePixels => mcl_maps::ReadLimits::DEFAULT_IMAGE_PIXELS,
+            Limit::TextBytes => mcl_maps::ReadLimits::DEFAULT_TEXT_BYTES,
         }
     }
 
@@ -118,7 +161,8 @@ impl Limit {
         Limit::ALL.iter().position(|&l| l == self).unwrap_or(0)
     }
 
-    fn from_name(name: &str) -> Option<Limit> {
+    /// The limit of this name (as in `MCL_LIMITS`), if there is one.
+    pub fn from_name(name: &str) -> Option<Limit> {
         Limit::ALL.into_iter().find(|l| l.name() == name)
     }
 }
@@ -259,6 +303,27 @@ pub fn check(limit: Limit, given_by: &str, value: usize) -> Result<(), LimitErro
     current()?.check(limit, given_by, value)
 }
 
+/// The bounds of the log readers (`line_bytes`, `input_bytes`) of this process.
+pub fn input_limits() -> Result<mcl_logs::InputLimits, LimitError> {
+    let l = current()?;
+    Ok(mcl_logs::InputLimits { line_bytes: l.max(Limit::LineBytes), input_bytes: l.max(Limit::InputBytes) })
+}
+
+/// The bounds of the map readers (`text_bytes`, `input_bytes`, `image_pixels`) of this process.
+pub fn read_limits() -> Result<mcl_maps::ReadLimits, LimitError> {
+    let l = current()?;
+    Ok(mcl_maps::ReadLimits {
+        text_bytes: l.max(Limit::TextBytes),
+        input_bytes: l.max(Limit::InputBytes),
+        image_pixels: l.max(Limit::ImagePixels),
+    })
+}
+
+/// How to raise `limit`, for the messages of the readers' refusals: `(raise it with MCL_LIMITS=NAME=N)`.
+pub fn raise_hint(limit: Limit) -> String {
+    format!("(raise it with {ENV}={}=N)", limit.name())
+}
+
 /// Checks the particle counts of filter parameters (`particles`, and `max_particles`, the bound KLD-sampling grows
 /// to), naming them as `{prefix}particles` and `{prefix}max_particles` in errors.
 pub fn check_filter(filter: &FilterParams, prefix: &str) -> Result<(), LimitError> {
@@ -340,6 +405,26 @@ mod tests {
         assert!(l.check(Limit::PictureSide, "--size", 16_384).is_ok());
         assert!(l.check(Limit::PictureSide, "--size", 16_385).is_err());
         assert!(l.check(Limit::Runs, "--runs", usize::MAX).is_err());
+    }
+
+    #[test]
+    fn the_input_limits_are_set_by_their_names_and_agree_with_the_readers_defaults() {
+        let l = Limits::parse("line_bytes=1048576,input_bytes=2e9,image_pixels=1e6,text_bytes=100").unwrap();
+        assert_eq!(l.max(Limit::LineBytes), 1 << 20);
+        assert_eq!(l.max(Limit::InputBytes), 2_000_000_000);
+        assert_eq!(l.max(Limit::ImagePixels), 1_000_000);
+        assert_eq!(l.max(Limit::TextBytes), 100);
+        let d = Limits::default();
+        let logs = mcl_logs::InputLimits::default();
+        let maps = mcl_maps::ReadLimits::default();
+        assert_eq!((d.max(Limit::LineBytes), d.max(Limit::InputBytes)), (logs.line_bytes, logs.input_bytes));
+        assert_eq!(d.max(Limit::InputBytes), maps.input_bytes);
+        assert_eq!((d.max(Limit::ImagePixels), d.max(Limit::TextBytes)), (maps.image_pixels, maps.text_bytes));
+        // The map readers name their bounds by the names of these limits.
+        for name in ["text_bytes", "input_bytes", "image_pixels", "line_bytes"] {
+            assert_eq!(Limit::from_name(name).map(Limit::name), Some(name));
+        }
+        assert_eq!(raise_hint(Limit::ImagePixels), "(raise it with MCL_LIMITS=image_pixels=N)");
     }
 
     #[test]

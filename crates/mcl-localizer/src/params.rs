@@ -259,6 +259,9 @@ pub enum ParamsErrorKind {
     /// The file could not be read.
     #[error("cannot read the file: {0}")]
     Io(String),
+    /// The file is not a regular file, or is larger than the `text_bytes` limit.
+    #[error("{0}")]
+    File(String),
     /// The file is not valid YAML.
     #[error("YAML syntax: {0}")]
     Syntax(String),
@@ -750,15 +753,26 @@ impl LocalizationParams {
         Ok(out)
     }
 
-    /// Reads and parses a parameter file.
+    /// Reads and parses a parameter file: a regular file (a FIFO or a device is refused before it is opened) of at
+    /// most the `text_bytes` limit of [`crate::limits`].
     pub fn read_file(path: &Path) -> Result<ParamsFile, ParamsError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ParamsError {
-            file: file.clone(),
-            line: None,
-            key: None,
-            kind: ParamsErrorKind::Io(e.to_string()),
+        let error = |kind| ParamsError { file: file.clone(), line: None, key: None, kind };
+        let max = crate::limits::current().map_err(|e| error(ParamsErrorKind::Limit(e)))?.max(Limit::TextBytes);
+        let bytes = mcl_maps::read_limited(path, max, Limit::TextBytes.name()).map_err(|e| {
+            // The reader's message starts with the file, which this error shows itself.
+            let shown = e.to_string();
+            let message = shown.strip_prefix(&format!("{file}: ")).unwrap_or(&shown).to_string();
+            match e {
+                mcl_maps::MapError::Io { source, .. } => error(ParamsErrorKind::Io(source.to_string())),
+                mcl_maps::MapError::TooLarge { .. } => {
+                    error(ParamsErrorKind::File(format!("{message} {}", crate::limits::raise_hint(Limit::TextBytes))))
+                }
+                _ => error(ParamsErrorKind::File(message)),
+            }
         })?;
+        let text = String::from_utf8(bytes)
+            .map_err(|_| error(ParamsErrorKind::Io("stream did not contain valid UTF-8".into())))?;
         Self::parse(&text, &file)
     }
 
