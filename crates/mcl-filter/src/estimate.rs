@@ -196,7 +196,9 @@ impl Estimator {
                         if (dx, dy, dt) == (0, 0, 0) {
                             continue;
                         }
-                        let nk = [k[0] + dx, k[1] + dy, (k[2] + dt).rem_euclid(self.n_theta)];
+                        // Bins of poses far beyond any map (keys saturated at ±2⁶³) have no neighbour past the end.
+                        let (Some(nx), Some(ny)) = (k[0].checked_add(dx), k[1].checked_add(dy)) else { continue };
+                        let nk = [nx, ny, (k[2] + dt).rem_euclid(self.n_theta)];
                         if let Some(&o) = self.index.get(&nk) {
                             union(&mut self.parent, b as u32, o);
                         }

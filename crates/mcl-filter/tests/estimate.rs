@@ -98,3 +98,20 @@ fn a_cluster_wraps_around_the_heading_seam() {
     assert!(Estimator::new(ClusterConfig { bin_xy: 0.0, ..Default::default() }).is_err());
     assert!(Estimator::default().estimate(&ParticleSet::new()).is_none());
 }
+
+#[test]
+fn poses_far_beyond_any_map_are_clustered_without_overflow() {
+    // Bin keys saturate at ±2⁶³ for such poses; their neighbours past the end do not exist.
+    let poses = [
+        Pose2::new(1e308, 0.0, 0.0),
+        Pose2::new(1e308, 1e308, 0.1),
+        Pose2::new(-1e308, -1e308, 0.0),
+        Pose2::new(1e308, 0.0, 0.0),
+    ];
+    let set = ParticleSet::from_poses(&poses);
+    let est = Estimator::new(ClusterConfig::default()).unwrap().estimate(&set).unwrap();
+    assert_eq!(est.n_clusters, 3, "the two poses at (1e308, 0) share a bin; the others are apart");
+    assert_eq!(est.cluster_mean.x, 1e308);
+    assert_eq!(est.cluster_mean.y, 0.0);
+    assert!((est.cluster_weight - 0.5).abs() < 1e-12);
+}

@@ -156,14 +156,58 @@ pub struct LoadedMap {
     pub name: String,
 }
 
-/// Refuses an output path that names one of the inputs (the same file once links and `..` are resolved), before
-/// anything is read or written, so that writing the output cannot destroy an input. An output that does not exist
-/// yet cannot be an input; inputs that are `None` are not given.
+/// Checks an output path before anything is read, computed or written: its folder must exist and take a new file
+/// (a probe file is created there and removed), and the path must not name one of the inputs, or the image a ROS
+/// map YAML among them names (the same file once links and `..` are resolved), so that writing the output cannot
+/// destroy an input and a long computation does not end in an unwritable folder. Inputs that are `None` are not
+/// given.
 pub fn check_output(output: &Path, inputs: &[Option<&Path>]) -> Result<()> {
+    probe_folder(output)?;
     let Ok(out) = std::fs::canonicalize(output) else { return Ok(()) };
-    match inputs.iter().flatten().find(|i| std::fs::canonicalize(i).is_ok_and(|c| c == out)) {
-        Some(i) => Err(Error::input(output, format!("is also an input ({}): choose another output path", i.display()))),
+    let mut named: Vec<(PathBuf, Option<&Path>)> = Vec::new();
+    for i in inputs.iter().flatten() {
+        named.push((i.to_path_buf(), None));
+        if let Some(image) = map_image_of(i) {
+            named.push((image, Some(i)));
+        }
+    }
+    match named.iter().find(|(i, _)| std::fs::canonicalize(i).is_ok_and(|c| c == out)) {
+        Some((i, None)) => {
+            Err(Error::input(output, format!("is also an input ({}): choose another output path", i.display())))
+        }
+        Some((i, Some(yaml))) => Err(Error::input(
+            output,
+            format!("is the image of the input map {} ({}): choose another output path", yaml.display(), i.display()),
+        )),
         None => Ok(()),
+    }
+}
+
+/// The image a ROS map YAML names, when `path` is a small regular file that parses as one.
+fn map_image_of(path: &Path) -> Option<PathBuf> {
+    let lower = path.extension()?.to_string_lossy().to_ascii_lowercase();
+    let meta = std::fs::metadata(path).ok()?;
+    if !(lower == "yaml" || lower == "yml") || !meta.is_file() || meta.len() > 1 << 20 {
+        return None;
+    }
+    let text = std::fs::read_to_string(path).ok()?;
+    mcl_maps::parse_ros_yaml(&text, path).ok().map(|m| m.image)
+}
+
+/// Whether a new file can be made in the folder of `output` (created and removed at once).
+fn probe_folder(output: &Path) -> Result<()> {
+    let dir = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        return Err(Error::input(output, format!("the folder {} does not exist", dir.display())));
+    }
+    let name = output.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let probe = dir.join(format!(".{name}.probe-{}", std::process::id()));
+    match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(Error::input(output, format!("cannot be written in {}: {e}", dir.display()))),
     }
 }
 
@@ -302,6 +346,10 @@ impl FromStr for InitSpec {
                 .map(|t| t.trim().parse::<f64>().map_err(|_| format!("`{t}` is not a number")))
                 .collect::<Result<_, _>>()?;
             return match v.as_slice() {
+                [x, y, _] if x.abs().max(y.abs()) > mcl_geometry::grid::MAX_COORDINATE => Err(format!(
+                    "`{s}`: X and Y must lie within ±{:e} m, where maps may lie",
+                    mcl_geometry::grid::MAX_COORDINATE
+                )),
                 [x, y, theta] if v.iter().all(|a| a.is_finite()) => Ok(InitSpec::Known(Pose2::new(*x, *y, *theta))),
                 _ => Err(format!("`{s}`: expected known:X,Y,THETA (metres, radians)")),
             };
@@ -340,6 +388,9 @@ mod tests {
         assert_eq!("known:1,2,0.5".parse::<InitSpec>(), Ok(InitSpec::Known(Pose2::new(1.0, 2.0, 0.5))));
         assert_eq!("uniform".parse::<InitSpec>(), Ok(InitSpec::Uniform));
         assert!("known:1,2".parse::<InitSpec>().is_err());
+        let far = "known:1e308,0,0".parse::<InitSpec>().unwrap_err();
+        assert!(far.contains("within ±1e8 m"), "{far}");
+        assert!("known:-1e8,1e8,0".parse::<InitSpec>().is_ok());
         assert!("first-reference:".parse::<InitSpec>().is_err());
     }
 }

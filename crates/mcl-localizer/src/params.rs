@@ -24,6 +24,7 @@
 use crate::limits::{self, Limit};
 use mcl_filter::{Algorithm, FilterParams};
 use mcl_geometry::Pose2;
+use mcl_geometry::grid::MAX_COORDINATE;
 use mcl_maps::spanned::Spanned;
 use mcl_maps::spanned::{self as yaml, Node, line_of};
 use mcl_motion::{Drive, OdometryParams};
@@ -526,6 +527,10 @@ impl Field<'_> {
         }
         .ok_or_else(|| self.type_err(expected))?;
         match values.as_slice() {
+            [x, y, _] if x.abs().max(y.abs()) > MAX_COORDINATE => Err(self.err(ParamsErrorKind::Range {
+                value: format!("[{}, {}]", yaml::shown_number(*x), yaml::shown_number(*y)),
+                expected: format!("x and y within ±{MAX_COORDINATE:e} m, where maps may lie"),
+            })),
             [x, y, yaw] => Ok(Pose2::new(*x, *y, *yaw)),
             _ => Err(self.type_err(expected)),
         }

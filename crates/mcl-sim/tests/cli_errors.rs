@@ -117,6 +117,7 @@ fn bad_parameter_files_name_the_line_and_key() {
         ("type.yaml", "max_particles: lots\n", "type.yaml:1", "max_particles"),
         ("sum.yaml", "laser_model_type: beam\n", "sum.yaml", "z_hit"),
         ("zero.yaml", "particles: 0\n", "zero.yaml:1", "particles"),
+        ("far.yaml", "set_initial_pose: true\ninitial_pose: {x: 1e308, y: 0, yaw: 0}\n", "far.yaml:2", "±1e8 m"),
     ];
     for (name, text, at, key) in cases {
         let path = dir.join(name);
@@ -128,6 +129,8 @@ fn bad_parameter_files_name_the_line_and_key() {
     assert!(err.contains("particles"), "{err}");
     let err = fails(&["localize", "--log", &log, "--map", &csail_map(), "--init", "known:1,2"]);
     assert!(err.contains("known:X,Y,THETA"), "{err}");
+    let err = fails(&["localize", "--log", &log, "--map", &csail_map(), "--init", "known:1e308,0,0"]);
+    assert!(err.contains("within ±1e8 m"), "{err}");
     let err = fails(&["localize", "--log", &log, "--map", &csail_map(), "--algorithm", "grid-markov"]);
     assert!(err.contains("unknown algorithm"), "{err}");
 }
@@ -242,9 +245,25 @@ fn an_output_that_names_an_input_is_refused_and_the_input_kept() {
         let err = fails(&args);
         assert!(err.contains("is also an input"), "{args:?}: {err}");
     }
+    // The image the map YAML names is an input too.
+    let image = dir.join("csail.pgm");
+    let image_before = std::fs::read(&image).unwrap();
+    let err = fails(&["localize", "--log", &log_s, "--map", &map, "--quiet", "--out", image.to_str().unwrap()]);
+    assert!(err.contains("is the image of the input map"), "{err}");
+    // An output whose folder is missing is refused before anything is computed.
+    let missing = dir.join("no-such-folder/run.traj").display().to_string();
+    let err = fails(&["localize", "--log", &log_s, "--map", &map, "--quiet", "--out", &missing]);
+    assert!(err.contains("no-such-folder does not exist"), "{err}");
     assert_eq!(std::fs::read(&log).unwrap(), before);
     assert_eq!(std::fs::read(&pgm).unwrap(), before);
     assert_eq!(std::fs::read(dir.join("csail.yaml")).unwrap(), map_before);
+    assert_eq!(std::fs::read(&image).unwrap(), image_before);
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains(".probe-"))
+        .collect();
+    assert!(left.is_empty(), "probe files left: {left:?}");
 }
 
 #[test]
