@@ -364,6 +364,29 @@ impl FromStr for InitSpec {
     }
 }
 
+/// A command-line number that must be finite (a `value_parser` for clap): `nan` and `inf` are refused naming the
+/// value instead of reaching the computation.
+pub fn parse_finite(s: &str) -> std::result::Result<f64, String> {
+    parse_number(s, |v| v.is_finite(), "a finite number")
+}
+
+/// A command-line number that must be finite and at least zero.
+pub fn parse_non_negative(s: &str) -> std::result::Result<f64, String> {
+    parse_number(s, |v| v.is_finite() && v >= 0.0, "a finite number ≥ 0")
+}
+
+/// A command-line number that must be finite and above zero.
+pub fn parse_positive(s: &str) -> std::result::Result<f64, String> {
+    parse_number(s, |v| v.is_finite() && v > 0.0, "a finite number > 0")
+}
+
+fn parse_number(s: &str, ok: impl Fn(f64) -> bool, expected: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if ok(v) => Ok(v),
+        _ => Err(format!("expected {expected}, got {}", mcl_maps::spanned::shown_text(s))),
+    }
+}
+
 /// The earliest pose of a trajectory.
 pub fn first_pose(t: &Trajectory) -> Option<(f64, Pose2)> {
     t.points.iter().min_by(|a, b| a.timestamp.total_cmp(&b.timestamp)).map(|p| (p.timestamp, p.pose))
@@ -392,5 +415,9 @@ mod tests {
         assert!(far.contains("within ±1e8 m"), "{far}");
         assert!("known:-1e8,1e8,0".parse::<InitSpec>().is_ok());
         assert!("first-reference:".parse::<InitSpec>().is_err());
+        assert_eq!(parse_finite("-0.5"), Ok(-0.5));
+        assert_eq!(parse_finite("nan"), Err("expected a finite number, got \"nan\"".into()));
+        assert!(parse_finite("inf").is_err() && parse_non_negative("-1").is_err() && parse_positive("0").is_err());
+        assert_eq!(parse_non_negative("0"), Ok(0.0));
     }
 }

@@ -298,6 +298,12 @@ impl CarmenReader {
         let angle_min = at.finite(tokens[2], "start_angle")?;
         at.finite(tokens[3], "field_of_view")?;
         let angle_increment = at.finite(tokens[4], "angular_resolution")?;
+        if angle_increment <= 0.0 {
+            let why = format!(
+                "{angle_increment} is not > 0 (the beams of a scan run counter-clockwise, one increment apart)"
+            );
+            return Err(at.err("angular_resolution", LogErrorKind::Invalid(why)));
+        }
         let max_range = at.finite(tokens[5], "maximum_range")?;
         if max_range <= 0.0 {
             return Err(at.err("maximum_range", LogErrorKind::Invalid(format!("{max_range} is not > 0"))));

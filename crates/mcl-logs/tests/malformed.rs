@@ -133,6 +133,12 @@ fn robotlaser1_cases() {
     check(&robotlaser("30", "3", "1 2 3", "1", "bright"), "case.log:1: field 'remission[0]': `bright` is not a number");
     check(&robotlaser("0", "3", "1 2 3", "0", ""), "case.log:1: field 'maximum_range': 0 is not > 0");
     check(&robotlaser("30", "0", "", "0", ""), "case.log:1: field 'num_readings': a scan needs at least one beam");
+    for res in ["0", "-0.01"] {
+        let line = robotlaser("30", "3", "1 2 3", "0", "").replacen(" 1.5 30 ", &format!(" {res} 30 "), 1);
+        let v = res.parse::<f64>().unwrap();
+        let why = "(the beams of a scan run counter-clockwise, one increment apart)";
+        check(&line, &format!("case.log:1: field 'angular_resolution': {v} is not > 0 {why}"));
+    }
     check("ROBOTLASER1 0 -1.5 3", "case.log:1: the line ends after 4 fields, 24 expected (truncated line?)");
     check(
         "ROBOTLASER1 0 -1.5 3 1.5 30 0.01 0 5 1 2",

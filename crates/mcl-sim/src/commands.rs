@@ -369,16 +369,16 @@ pub struct EvaluateArgs {
     #[arg(long)]
     pub relations: Option<PathBuf>,
     /// Seconds added to the estimate's timestamps when matching relations
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = mcl_localizer::inputs::parse_finite)]
     pub relations_time_offset: f64,
     /// Largest time difference when pairing poses, seconds
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.05, value_parser = mcl_localizer::inputs::parse_non_negative)]
     pub tolerance: f64,
     /// Relative pose error over this many seconds (0 to skip)
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = mcl_localizer::inputs::parse_non_negative)]
     pub rpe_seconds: f64,
     /// Error below which global localisation counts as converged, metres
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, value_parser = mcl_localizer::inputs::parse_non_negative)]
     pub converge_threshold: f64,
     /// Also write the report as JSON here
     #[arg(long)]
@@ -624,7 +624,7 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 800)]
     pub size: u32,
     /// Show only a square of this many metres around the trajectory's last pose (a close-up)
-    #[arg(long)]
+    #[arg(long, value_parser = mcl_localizer::inputs::parse_positive)]
     pub window: Option<f64>,
 }
 
