@@ -10,7 +10,7 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else { return };
     let path = Path::new("fuzz/map.yaml");
     for unknown_fields in [UnknownFields::Error, UnknownFields::Warn] {
-        if let Ok(meta) = parse_ros_yaml_with(text, path, &RosLoadOptions { unknown_fields }) {
+        if let Ok(meta) = parse_ros_yaml_with(text, path, &RosLoadOptions { unknown_fields, ..Default::default() }) {
             assert!(meta.resolution > 0.0 && meta.resolution.is_finite());
             assert!(meta.origin.is_finite());
             assert!(0.0 <= meta.free_thresh && meta.free_thresh <= meta.occupied_thresh && meta.occupied_thresh <= 1.0);
