@@ -12,7 +12,7 @@
 //! the input under the system's temporary folder and the test fails naming the file, the seed and the case. The
 //! streams are fixed: case `k` of a parser is the same on every machine. Environment variables:
 //! `MCL_FUZZ_CASES=N` runs N cases per parser instead of the default, `MCL_FUZZ_SEED=S` picks another stream,
-//! `MCL_FUZZ_REPLAY=FILE` runs the checks on that one file only.
+//! `MCL_FUZZ_REPLAY=FILE` (an absolute path, as a failure prints it) runs the checks on that one file only.
 
 #![allow(dead_code)]
 
@@ -411,7 +411,8 @@ pub struct Report {
 /// Runs `check` on every seed and on `cases(default_cases)` mutations of them made by `mutator` (half of them of a
 /// seed the parser accepts), each under
 /// `catch_unwind`; fails (after at most five failing cases) naming, for each panic or slow case, the file under the
-/// temporary folder that holds its input. With `MCL_FUZZ_REPLAY=FILE`, runs `check` on that file only.
+/// temporary folder that holds its input; fails too when fewer than 2 % of the cases are accepted (mutations that
+/// all stop at the first check test little). With `MCL_FUZZ_REPLAY=FILE`, runs `check` on that file only.
 pub fn run(
     name: &str,
     seeds: &[Vec<u8>],
@@ -491,6 +492,10 @@ pub fn run(
         "{name}: {} failing case(s) of stream MCL_FUZZ_SEED={seed} (rerun one with MCL_FUZZ_REPLAY=FILE):\n{}",
         failures.len(),
         failures.join("\n")
+    );
+    assert!(
+        report.accepted * 50 > report.cases,
+        "{name}: fewer than 2 % of the cases were accepted, so few reach past the parser's first checks: {report:?}"
     );
     report
 }

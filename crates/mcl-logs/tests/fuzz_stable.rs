@@ -71,13 +71,12 @@ fn carmen_seeds() -> Vec<Vec<u8>> {
 #[test]
 fn carmen_logs_are_refused_or_keep_their_invariants() {
     let config = CarmenConfig::default();
-    let report = stable::run("carmen_log", &carmen_seeds(), CASES, mutate_log, |data| {
+    stable::run("carmen_log", &carmen_seeds(), CASES, mutate_log, |data| {
         match parse_carmen_bytes(data, "fuzz.clf", &config) {
             Ok(log) => check_log(&log),
             Err(_) => Verdict::Refused,
         }
     });
-    assert!(report.accepted * 50 > report.cases, "too few valid cases reach the consumers: {report:?}");
 }
 
 #[test]
@@ -86,11 +85,10 @@ fn cmu_logs_are_refused_or_keep_their_invariants() {
     seeds.push(excerpt(&fixture("fixtures/logs/robotdata1-head300.log"), 0, &["O", "L"], 4));
     seeds.push(gzip(seeds.last().expect("the excerpt")));
     let config = CmuConfig::default();
-    let report = stable::run("cmu_log", &seeds, CASES, mutate_log, |data| match parse_cmu(data, "fuzz.log", &config) {
+    stable::run("cmu_log", &seeds, CASES, mutate_log, |data| match parse_cmu(data, "fuzz.log", &config) {
         Ok(log) => check_log(&log),
         Err(_) => Verdict::Refused,
     });
-    assert!(report.accepted * 50 > report.cases, "too few valid cases reach the consumers: {report:?}");
 }
 
 /// The readers of `text_tables`: the first byte of a case picks one (as in the nightly target), so that every seed
@@ -139,7 +137,7 @@ fn text_tables_are_refused_or_hold_finite_values() {
     files.push(excerpt(&fixture("fixtures/logs/mit-csail-406scans-raw-vs-corrected.txt"), 8, &[], 0));
     // Each file once per reader: the reader byte, then the file.
     let seeds: Vec<Vec<u8>> = files.iter().flat_map(|f| (0..5u8).map(move |k| [&[k][..], f].concat())).collect();
-    let report = stable::run(
+    stable::run(
         "text_tables",
         &seeds,
         CASES,
@@ -154,7 +152,6 @@ fn text_tables_are_refused_or_hold_finite_values() {
         },
         check_table,
     );
-    assert!(report.accepted * 50 > report.cases, "too few valid cases reach the consumers: {report:?}");
 }
 
 /// The runner itself: a check that panics on some inputs fails the run, and the message names a saved file that

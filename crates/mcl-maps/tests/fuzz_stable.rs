@@ -42,7 +42,7 @@ fn map_yaml_is_refused_or_validated() {
         seeds.push(fixture(f));
     }
     let path = Path::new("fuzz/map.yaml");
-    let report = stable::run("map_yaml", &seeds, CASES, mutate, |data| {
+    stable::run("map_yaml", &seeds, CASES, mutate, |data| {
         let Ok(text) = std::str::from_utf8(data) else { return Verdict::Refused };
         let mut verdict = Verdict::Refused;
         for unknown_fields in [UnknownFields::Error, UnknownFields::Warn] {
@@ -65,7 +65,6 @@ fn map_yaml_is_refused_or_validated() {
         }
         verdict
     });
-    assert!(report.accepted * 50 > report.cases, "too few valid cases: {report:?}");
 }
 
 /// The chunks of a PNG file: the offset of each chunk's length field and its data length.
@@ -236,7 +235,7 @@ fn images_are_refused_or_become_occupancy_grids() {
         }
         mutate(rng, seed, donors)
     };
-    let report = stable::run("image", &image_seeds(), CASES, mutator, |data| {
+    stable::run("image", &image_seeds(), CASES, mutator, |data| {
         let Ok(raster) = decode_image(data) else { return Verdict::Refused };
         assert_eq!(raster.samples().len(), raster.width() * raster.height() * raster.channels() as usize);
         assert!(raster.samples().iter().all(|&s| s <= raster.maxval()), "a sample above maxval {}", raster.maxval());
@@ -249,7 +248,6 @@ fn images_are_refused_or_become_occupancy_grids() {
         }
         Verdict::Accepted
     });
-    assert!(report.accepted * 50 > report.cases, "too few valid cases: {report:?}");
 }
 
 #[test]
@@ -276,7 +274,7 @@ global_map[0]: 5 6\n\
         let text = mutate(rng, seed, donors);
         if rng.one_in(8) { gzip(&text) } else { text }
     };
-    let report = stable::run("cmu_map", &seeds, CASES, mutator, |data| {
+    stable::run("cmu_map", &seeds, CASES, mutator, |data| {
         let Ok(map) = parse_cmu_map(data) else { return Verdict::Refused };
         assert!(map.meta.resolution_cm > 0.0 && map.meta.resolution_cm.is_finite(), "{:?}", map.meta);
         assert!(
@@ -287,5 +285,4 @@ global_map[0]: 5 6\n\
         let _ = require_free_space(&map.grid);
         Verdict::Accepted
     });
-    assert!(report.accepted * 50 > report.cases, "too few valid cases: {report:?}");
 }
