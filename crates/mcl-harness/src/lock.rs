@@ -37,6 +37,9 @@ impl FolderLock {
     /// shared with one. Fails at once, naming the other process as recorded, when the lock is held in a way that
     /// conflicts; fails naming the folder when it cannot be created or written.
     pub fn acquire(dir: &Path, shard: Option<Shard>) -> Result<FolderLock> {
+        if !dir.is_dir() {
+            eprintln!("creating the output folder {}", dir.display());
+        }
         std::fs::create_dir_all(dir).with_context(|| format!("creating the output folder {}", dir.display()))?;
         let path = dir.join(LOCK_FILE);
         let mut file = OpenOptions::new()

@@ -463,9 +463,6 @@ pub fn map(args: &MapArgs) -> Result<()> {
     let (log, _) = read_log_noting(&args.log, args.format)?;
     let config = MappingConfig { resolution: args.resolution, max_range: args.max_range, ..MappingConfig::default() };
     let (grid, report) = build_map(&log, &config)?;
-    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     mcl_maps::save_ros_map(&grid, &args.out).map_err(|e| anyhow!("{e}"))?;
     say!(
         "{} scans, {} end points -> {} × {} cells at {} m ({} occupied, {} free); {:.1}% of end points on or next to \
