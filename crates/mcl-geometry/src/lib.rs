@@ -48,6 +48,7 @@
 
 pub mod edt;
 pub mod fastmath;
+pub mod files;
 pub mod fingerprint;
 pub mod grid;
 pub mod pose;

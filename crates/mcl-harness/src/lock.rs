@@ -30,6 +30,24 @@ pub const LOCK_FILE: &str = ".lock";
 pub struct FolderLock {
     _file: File,
     path: PathBuf,
+    /// The folder, when this lock created it.
+    created: Option<PathBuf>,
+}
+
+impl Drop for FolderLock {
+    /// A folder this lock created and in which nothing but the lock file was written (the command was refused, for
+    /// example for a bad flag, before it wrote anything) is removed again, so a refused command leaves no trace.
+    fn drop(&mut self) {
+        let Some(dir) = &self.created else { return };
+        let only_lock = std::fs::read_dir(dir)
+            .map(|entries| entries.flatten().all(|e| e.file_name() == LOCK_FILE))
+            .unwrap_or(false);
+        // Only while no other process holds the lock (a shard's shared lock becomes exclusive only then).
+        if only_lock && self._file.try_lock().is_ok() {
+            let _ = std::fs::remove_file(&self.path);
+            let _ = std::fs::remove_dir(dir);
+        }
+    }
 }
 
 impl FolderLock {
@@ -37,9 +55,7 @@ impl FolderLock {
     /// shared with one. Fails at once, naming the other process as recorded, when the lock is held in a way that
     /// conflicts; fails naming the folder when it cannot be created or written.
     pub fn acquire(dir: &Path, shard: Option<Shard>) -> Result<FolderLock> {
-        if !dir.is_dir() {
-            eprintln!("creating the output folder {}", dir.display());
-        }
+        let created = !dir.is_dir();
         std::fs::create_dir_all(dir).with_context(|| format!("creating the output folder {}", dir.display()))?;
         let path = dir.join(LOCK_FILE);
         let mut file = OpenOptions::new()
@@ -91,7 +107,7 @@ impl FolderLock {
         } else {
             file.seek(SeekFrom::End(0)).and_then(|_| file.write_all(record.as_bytes()))
         };
-        Ok(FolderLock { _file: file, path })
+        Ok(FolderLock { _file: file, path, created: created.then(|| dir.to_path_buf()) })
     }
 
     /// The lock file.
@@ -115,6 +131,7 @@ mod tests {
         let d = temp("exclusive");
         let held = FolderLock::acquire(&d.join("a/b"), None).unwrap();
         assert!(held.path().exists(), "the folder and its parents are created");
+        std::fs::write(d.join("a/b/result.csv"), b"x").unwrap();
         // Locks conflict between open file descriptions, in one process as across processes.
         let again = FolderLock::acquire(&d.join("a/b"), None).unwrap_err().to_string();
         assert!(again.contains("is in use by another process"), "{again}");
@@ -129,6 +146,7 @@ mod tests {
     #[test]
     fn shards_share_the_folder_and_keep_out_a_results_writer() {
         let d = temp("shared");
+        std::fs::create_dir_all(&d).unwrap();
         let s0 = FolderLock::acquire(&d, Some(Shard { index: 0, count: 2 })).unwrap();
         let s1 = FolderLock::acquire(&d, Some(Shard { index: 1, count: 2 })).unwrap();
         let main = FolderLock::acquire(&d, None).unwrap_err().to_string();
@@ -143,6 +161,18 @@ mod tests {
             format!("pid {} (results)\n", std::process::id()),
             "the exclusive holder replaces the records"
         );
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_created_folder_that_received_nothing_is_removed_with_the_lock() {
+        let d = temp("cleanup");
+        let lock = FolderLock::acquire(&d, None).unwrap();
+        drop(lock);
+        assert!(!d.exists(), "nothing but the lock was written: the folder is gone");
+        std::fs::create_dir_all(&d).unwrap();
+        drop(FolderLock::acquire(&d, None).unwrap());
+        assert!(d.join(LOCK_FILE).exists(), "a folder that existed before is left as it is");
         std::fs::remove_dir_all(&d).unwrap();
     }
 

@@ -38,40 +38,13 @@ impl Default for InputLimits {
     }
 }
 
-/// What kind of file system object `path` is, when it is not a regular file (`None` for a regular file).
-fn irregular_kind(file_type: std::fs::FileType) -> Option<&'static str> {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::FileTypeExt;
-        if file_type.is_fifo() {
-            return Some("a FIFO");
-        }
-        if file_type.is_socket() {
-            return Some("a socket");
-        }
-        if file_type.is_char_device() {
-            return Some("a character device");
-        }
-        if file_type.is_block_device() {
-            return Some("a block device");
-        }
-    }
-    if file_type.is_dir() {
-        Some("a folder")
-    } else if file_type.is_file() {
-        None
-    } else {
-        Some("neither a file nor a folder")
-    }
-}
-
 /// Opens an input file for reading, refusing anything but a regular file (links are followed) before opening it:
 /// opening a FIFO blocks until a writer appears, and a character device such as `/dev/zero` never ends. Errors name
 /// the file.
 pub fn open_input(path: &Path) -> Result<BufReader<std::fs::File>, LogError> {
     let name = path.display().to_string();
     let meta = std::fs::metadata(path).map_err(|e| LogError::whole(&name, LogErrorKind::Io(e)))?;
-    if let Some(kind) = irregular_kind(meta.file_type()) {
+    if let Some(kind) = mcl_geometry::files::irregular_kind(meta.file_type()) {
         return Err(LogError::whole(&name, LogErrorKind::NotRegularFile { kind }));
     }
     let file = std::fs::File::open(path).map_err(|e| LogError::whole(&name, LogErrorKind::Io(e)))?;

@@ -46,39 +46,12 @@ impl Default for ReadLimits {
     }
 }
 
-/// What a file system object is when it is not a regular file, `None` for a regular file.
-fn irregular_kind(file_type: std::fs::FileType) -> Option<&'static str> {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::FileTypeExt;
-        if file_type.is_fifo() {
-            return Some("a FIFO");
-        }
-        if file_type.is_socket() {
-            return Some("a socket");
-        }
-        if file_type.is_char_device() {
-            return Some("a character device");
-        }
-        if file_type.is_block_device() {
-            return Some("a block device");
-        }
-    }
-    if file_type.is_dir() {
-        Some("a folder")
-    } else if file_type.is_file() {
-        None
-    } else {
-        Some("neither a file nor a folder")
-    }
-}
-
 /// Checks, without opening it, that `path` is a regular file (links are followed): opening a FIFO blocks until a
 /// writer appears, and a device such as `/dev/zero` never ends.
 pub fn require_regular_file(path: &Path) -> Result<(), MapError> {
     let meta =
         std::fs::metadata(path).map_err(|source| MapError::Io { path: path.to_path_buf(), action: "read", source })?;
-    match irregular_kind(meta.file_type()) {
+    match mcl_geometry::files::irregular_kind(meta.file_type()) {
         Some(kind) => Err(MapError::NotRegularFile { path: path.to_path_buf(), kind }),
         None => Ok(()),
     }

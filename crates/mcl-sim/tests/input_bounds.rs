@@ -6,88 +6,18 @@
 //! folder; the limits are lowered with `MCL_LIMITS` so that the files stay small. A valid log behind 2500 comment
 //! lines is recognised.
 
-use std::io::{Read, Write};
+#[path = "support/limited.rs"]
+mod limited;
+use limited::{csail_map, fixtures, mcl_limited, path, refused, shell_available};
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
-
-/// Longest time a command may take.
-const TIMEOUT: Duration = Duration::from_secs(30);
-
-fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
-}
+use std::process::Command;
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("mcl-input-bounds-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-fn path(p: &Path) -> String {
-    p.display().to_string()
-}
-
-/// Whether `sh` can run the program under an address-space limit; prints a note when it cannot.
-fn shell_available() -> bool {
-    let ok = Command::new("sh").args(["-c", "ulimit -v 8000000"]).status().is_ok_and(|s| s.success());
-    if !ok {
-        eprintln!("note: no `sh` with `ulimit -v` here; the input-bound tests are skipped");
-    }
-    ok
-}
-
-/// What a finished run of `mcl` gave.
-struct Run {
-    code: Option<i32>,
-    stderr: String,
-}
-
-/// Runs `mcl args` under `ulimit -v 8000000` with the environment `env`, killing it (and failing) after
-/// [`TIMEOUT`], so that a blocked read fails the test instead of hanging it.
-fn mcl_limited(args: &[&str], env: &[(&str, &str)]) -> Run {
-    let mut cmd = Command::new("sh");
-    cmd.args(["-c", "ulimit -v 8000000; exec \"$0\" \"$@\"", env!("CARGO_BIN_EXE_mcl")]).args(args);
-    cmd.env_remove("MCL_LIMITS").envs(env.iter().copied());
-    let mut child = cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().expect("run sh");
-    let mut pipe = child.stderr.take().expect("stderr");
-    let reader = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = pipe.read_to_string(&mut s);
-        s
-    });
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().expect("wait for mcl") {
-            break status;
-        }
-        if t0.elapsed() > TIMEOUT {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("mcl {args:?} ran for more than {TIMEOUT:?}: killed");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    Run { code: status.code(), stderr: reader.join().expect("stderr reader") }
-}
-
-/// Runs `mcl args` and checks it was refused cleanly: a non-zero exit that is neither a panic's (101) nor a
-/// signal, stderr starting with `error` and holding every one of `expected`.
-fn refused(args: &[&str], env: &[(&str, &str)], expected: &[&str]) {
-    let run = mcl_limited(args, env);
-    let err = &run.stderr;
-    match run.code {
-        None => panic!("mcl {args:?} was ended by a signal:\n{err}"),
-        Some(0) => panic!("mcl {args:?} succeeded:\n{err}"),
-        Some(101) => panic!("mcl {args:?} exited as a panic does (101):\n{err}"),
-        Some(_) => {}
-    }
-    assert!(!err.contains("panicked"), "mcl {args:?} panicked:\n{err}");
-    assert!(err.starts_with("error"), "mcl {args:?}: stderr does not start with `error`:\n{err}");
-    for e in expected {
-        assert!(err.contains(e), "mcl {args:?}: expected `{e}` in:\n{err}");
-    }
 }
 
 /// Writes `repeat` copies of `chunk` after `head` to a gzip file, streaming (nothing of that size is held).
@@ -99,10 +29,6 @@ fn write_gzip(file: &Path, head: &[u8], chunk: &[u8], repeat: usize) {
         gz.write_all(chunk).unwrap();
     }
     gz.finish().unwrap().flush().unwrap();
-}
-
-fn csail_map() -> String {
-    path(&fixtures().join("maps/csail.yaml"))
 }
 
 #[test]
