@@ -224,12 +224,19 @@ impl<'a> Cursor<'a> {
             return Err(format_error(
                 "PGM",
                 Some(line),
-                format!("{what}: expected a non-negative integer, got {shown:?}"),
+                format!("{what}: expected a non-negative integer, got {}", crate::spanned::shown_text(&shown)),
             ));
         }
         match shown.parse::<u64>() {
             Ok(v) if v <= max => Ok((v, line)),
-            _ => Err(format_error("PGM", Some(line), format!("{what}: {shown} is larger than {max}"))),
+            _ => Err(format_error(
+                "PGM",
+                Some(line),
+                match shown.len() {
+                    ..=40 => format!("{what}: {shown} is larger than {max}"),
+                    n => format!("{what}: a number of {n} digits is larger than {max}"),
+                },
+            )),
         }
     }
 }
@@ -266,7 +273,11 @@ pub fn parse_pgm_with(bytes: &[u8], max_pixels: u64) -> Result<Raster, MapError>
         b"P1" | b"P4" => return Err(format_error("PGM", Some(1), "bitmaps (P1/P4) are not supported; use P2 or P5")),
         _ => {
             let shown = String::from_utf8_lossy(magic);
-            return Err(format_error("PGM", Some(1), format!("expected magic number P2, P3, P5 or P6, got {shown:?}")));
+            return Err(format_error(
+                "PGM",
+                Some(1),
+                format!("expected magic number P2, P3, P5 or P6, got {}", crate::spanned::shown_text(&shown)),
+            ));
         }
     };
     let mut cur = Cursor { bytes, pos: 2, line: 1 };
@@ -321,7 +332,10 @@ fn read_plain(cur: &mut Cursor<'_>, n: usize, maxval: u16, width: usize, channel
                 return Err(format_error(
                     "PGM",
                     Some(line),
-                    format!("pixel at row {row}, column {col}: expected a sample value, got {shown:?}"),
+                    format!(
+                        "pixel at row {row}, column {col}: expected a sample value, got {}",
+                        crate::spanned::shown_text(&shown)
+                    ),
                 ));
             }
         };
@@ -461,6 +475,15 @@ mod tests {
         let r = parse_pgm(b"P3 1 1 255 10 20 30").unwrap();
         assert_eq!((r.channels(), r.samples()), (3, &[10u16, 20, 30][..]));
         assert!((r.brightness()[0] - 20.0 / 255.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_long_pgm_token_is_cut_in_the_message() {
+        for token in ["x".repeat(100_000), "9".repeat(100_000)] {
+            let pgm = [b"P5\n", token.as_bytes(), b" 1\n255\n\x00"].concat();
+            let e = decode_image(&pgm).unwrap_err().to_string();
+            assert!(e.len() < 200 && (e.contains("(100000 bytes)") || e.contains("of 100000 digits")), "{e}");
+        }
     }
 
     #[test]
