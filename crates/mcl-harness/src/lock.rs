@@ -116,6 +116,72 @@ impl FolderLock {
     }
 }
 
+/// An advisory lock on one output that is written as several files (a map's YAML and its image), so that two
+/// processes writing the same output never interleave their files (a YAML of one run beside the image of the
+/// other). The lock file `.NAME.lock` beside the output exists only while the lock is held: it is removed when the
+/// lock is dropped (a killed process leaves it unlocked, and the next writer takes it and removes it).
+#[derive(Debug)]
+pub struct OutputLock {
+    file: Option<File>,
+    path: PathBuf,
+}
+
+impl OutputLock {
+    /// Locks `output` for this process, or fails at once naming the other writer's process id when another
+    /// process holds the lock.
+    pub fn acquire(output: &Path) -> Result<OutputLock> {
+        let name = output.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let dir = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let path = dir.join(format!(".{name}.lock"));
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .with_context(|| format!("{}: cannot create its lock file {}", output.display(), path.display()))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(TryLockError::WouldBlock) => {
+                let mut who = String::new();
+                let _ = file.read_to_string(&mut who);
+                bail!(
+                    "{} is being written by another process ({}); wait for it to finish, or choose another output",
+                    output.display(),
+                    if who.trim().is_empty() { "its lock file is empty".to_string() } else { who.trim().to_string() }
+                );
+            }
+            Err(TryLockError::Error(e)) => {
+                eprintln!("warning: {}: cannot be locked ({e}); going on without the lock", path.display());
+            }
+        }
+        // The holder before may have removed the lock file between our open and our lock: then the lock is on a
+        // file no other process can find, and another may hold the new one. Refuse rather than write beside it.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::MetadataExt;
+            let same = |a: &std::fs::Metadata, b: &std::fs::Metadata| a.dev() == b.dev() && a.ino() == b.ino();
+            let now = std::fs::metadata(&path).ok();
+            if !now.zip(file.metadata().ok()).is_some_and(|(a, b)| same(&a, &b)) {
+                bail!("{} was being written by another process a moment ago; run the command again", output.display());
+            }
+        }
+        let _ = file
+            .set_len(0)
+            .and_then(|()| file.seek(SeekFrom::Start(0)))
+            .and_then(|_| file.write_all(format!("pid {}\n", std::process::id()).as_bytes()));
+        Ok(OutputLock { file: Some(file), path })
+    }
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        // Removed while still locked, so a process that opened it meanwhile has failed its try_lock already.
+        let _ = std::fs::remove_file(&self.path);
+        self.file.take();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -173,6 +239,22 @@ mod tests {
         std::fs::create_dir_all(&d).unwrap();
         drop(FolderLock::acquire(&d, None).unwrap());
         assert!(d.join(LOCK_FILE).exists(), "a folder that existed before is left as it is");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn an_output_has_one_writer_and_its_lock_file_goes_with_the_lock() {
+        let d = temp("output");
+        std::fs::create_dir_all(&d).unwrap();
+        let out = d.join("map.yaml");
+        let first = OutputLock::acquire(&out).unwrap();
+        assert!(d.join(".map.yaml.lock").exists());
+        let e = OutputLock::acquire(&out).unwrap_err().to_string();
+        assert!(e.contains("map.yaml is being written by another process") && e.contains("pid"), "{e}");
+        assert!(OutputLock::acquire(&d.join("other.yaml")).is_ok(), "another output of the folder is free");
+        drop(first);
+        assert!(!d.join(".map.yaml.lock").exists(), "the lock file is removed with the lock");
+        assert!(OutputLock::acquire(&out).is_ok());
         std::fs::remove_dir_all(&d).unwrap();
     }
 

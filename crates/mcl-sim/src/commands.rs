@@ -460,6 +460,7 @@ pub struct MapArgs {
 pub fn map(args: &MapArgs) -> Result<()> {
     check_output(&args.out, &[Some(&args.log)])?;
     check_output(&args.out.with_extension("pgm"), &[Some(&args.log)])?;
+    let _lock = mcl_harness::lock::OutputLock::acquire(&args.out)?; // the YAML and its PGM are written as a pair
     let (log, _) = read_log_noting(&args.log, args.format)?;
     let config = MappingConfig { resolution: args.resolution, max_range: args.max_range, ..MappingConfig::default() };
     let (grid, report) = build_map(&log, &config)?;

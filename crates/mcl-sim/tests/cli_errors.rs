@@ -267,6 +267,23 @@ fn an_output_that_names_an_input_is_refused_and_the_input_kept() {
 }
 
 #[test]
+fn a_map_being_written_by_another_process_is_refused() {
+    let dir = temp_dir("map-lock");
+    let log = fixtures().join("logs/mit-csail-head200.clf").display().to_string();
+    let out = dir.join("same.yaml");
+    // Another writer holds the output's lock (as a concurrent `mcl map --out same.yaml` does while it maps).
+    let held = mcl_harness::lock::OutputLock::acquire(&out).unwrap();
+    let err = fails(&["map", "--log", &log, "--out", out.to_str().unwrap()]);
+    assert!(err.contains("same.yaml is being written by another process"), "{err}");
+    assert!(!out.exists() && !dir.join("same.pgm").exists(), "nothing written");
+    drop(held);
+    let ok = mcl(&["map", "--log", &log, "--out", out.to_str().unwrap()]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(out.exists() && dir.join("same.pgm").exists());
+    assert!(!dir.join(".same.yaml.lock").exists(), "the lock file goes with the lock");
+}
+
+#[test]
 fn every_subcommand_explains_itself() {
     for (cmd, must) in [
         (
