@@ -55,6 +55,7 @@ pub mod pose;
 pub mod pose_box;
 pub mod range_table;
 pub mod raycast;
+pub mod shown;
 #[cfg(feature = "vector")]
 pub mod vector;
 

@@ -300,13 +300,17 @@ impl CarmenReader {
         let angle_increment = at.finite(tokens[4], "angular_resolution")?;
         if angle_increment <= 0.0 {
             let why = format!(
-                "{angle_increment} is not > 0 (the beams of a scan run counter-clockwise, one increment apart)"
+                "{} is not > 0 (the beams of a scan run counter-clockwise, one increment apart)",
+                mcl_geometry::shown::shown_number(angle_increment)
             );
             return Err(at.err("angular_resolution", LogErrorKind::Invalid(why)));
         }
         let max_range = at.finite(tokens[5], "maximum_range")?;
         if max_range <= 0.0 {
-            return Err(at.err("maximum_range", LogErrorKind::Invalid(format!("{max_range} is not > 0"))));
+            return Err(at.err(
+                "maximum_range",
+                LogErrorKind::Invalid(format!("{} is not > 0", mcl_geometry::shown::shown_number(max_range))),
+            ));
         }
         at.number(tokens[6], "accuracy")?;
         at.number(tokens[7], "remission_mode")?;

@@ -3,6 +3,7 @@
 //!
 //! Readers never panic on their input: anything they cannot make sense of becomes a [`LogError`].
 
+use mcl_geometry::shown::shown_number;
 use std::fmt;
 use thiserror::Error;
 
@@ -35,13 +36,13 @@ pub enum LogErrorKind {
     #[error("range is NaN")]
     NanRange,
     /// A range reading is negative (including −∞).
-    #[error("range {value} is negative")]
+    #[error("range {} is negative", shown_number(*value))]
     NegativeRange {
         /// The reading, in the file's units.
         value: f64,
     },
     /// A pose coordinate, timestamp or parameter must be finite and is not.
-    #[error("value {value} is not finite")]
+    #[error("value {} is not finite", shown_number(*value))]
     NotFinite {
         /// The value read.
         value: f64,

@@ -42,7 +42,7 @@ pub enum MetricsError {
     #[error("no pose pairs to evaluate (check the association tolerance and that both trajectories use one clock)")]
     NoPairs,
     /// A parameter is outside its range.
-    #[error("parameter `{name}` = {value}: {requirement}")]
+    #[error("parameter `{name}` = {}: {requirement}", mcl_geometry::shown::shown_number(*value))]
     InvalidParameter {
         /// The parameter.
         name: &'static str,

@@ -130,6 +130,7 @@ fn robotlaser1_cases() {
         "case.log:1: field 'num_remissions': `1.0` is not a non-negative integer",
     );
     check(&robotlaser("30", "3", "1 -2 3", "0", ""), "case.log:1: field 'range[1]': range -2 is negative");
+    check(&robotlaser("30", "3", "1 -1e300 3", "0", ""), "case.log:1: field 'range[1]': range -1e300 is negative");
     check(&robotlaser("30", "3", "1 2 3", "1", "bright"), "case.log:1: field 'remission[0]': `bright` is not a number");
     check(&robotlaser("0", "3", "1 2 3", "0", ""), "case.log:1: field 'maximum_range': 0 is not > 0");
     check(&robotlaser("30", "0", "", "0", ""), "case.log:1: field 'num_readings': a scan needs at least one beam");

@@ -168,24 +168,7 @@ impl<'de> Deserialize<'de> for Node {
     }
 }
 
-/// Longest quoted text an error message repeats from its input, in characters; longer values are cut (a 10 MB
-/// token in a file would otherwise become a 10 MB error line).
-pub const SHOWN_TEXT_CHARS: usize = 60;
-
-/// `s` quoted as in Rust's debug form, cut after [`SHOWN_TEXT_CHARS`] characters with its length in bytes.
-pub fn shown_text(s: &str) -> String {
-    match s.char_indices().nth(SHOWN_TEXT_CHARS) {
-        None => format!("{s:?}"),
-        Some((end, _)) => format!("{:?}… ({} bytes)", &s[..end], s.len()),
-    }
-}
-
-/// A number as an error message shows it: plain decimal where that is short (`0.05`, `-3`, `1000000`), scientific
-/// otherwise (`1e300`, `-1e-300`), never hundreds of digits.
-pub fn shown_number(v: f64) -> String {
-    let a = v.abs();
-    if a == 0.0 || !a.is_finite() || (1e-4..1e16).contains(&a) { v.to_string() } else { format!("{v:e}") }
-}
+pub use mcl_geometry::shown::{SHOWN_TEXT_CHARS, shown_number, shown_text};
 
 /// The key of a `key: value` line of a YAML text (1-based `line`, leading spaces and a `- ` ignored), for naming
 /// the parameter of a syntax error the YAML parser reports only by position.
@@ -237,20 +220,6 @@ pub fn parse(text: &str) -> Result<Spanned<Node>, (Option<u64>, String)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn shown_values_stay_short() {
-        assert_eq!(shown_text("abc"), "\"abc\"");
-        let long = "é".repeat(100);
-        let shown = shown_text(&long);
-        assert_eq!(shown, format!("{:?}… (200 bytes)", "é".repeat(SHOWN_TEXT_CHARS)), "cut at a character boundary");
-        assert_eq!(shown_number(0.05), "0.05");
-        assert_eq!(shown_number(-3.0), "-3");
-        assert_eq!(shown_number(0.0), "0");
-        assert_eq!(shown_number(1e300), "1e300");
-        assert_eq!(shown_number(-1e-300), "-1e-300");
-        assert_eq!(shown_number(f64::NAN), "NaN");
-    }
 
     #[test]
     fn the_key_of_a_line_names_a_refused_value() {
