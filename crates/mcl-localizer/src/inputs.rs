@@ -231,7 +231,7 @@ pub fn read_map(path: &Path) -> Result<LoadedMap> {
     Ok(LoadedMap { grid, path: path.to_path_buf(), name })
 }
 
-/// Reads a reference trajectory. The format is taken from the first data line: a CARMEN log (its scans' poses: the
+/// Reads a trajectory, a reference or an estimate. The format is taken from the first data line: a CARMEN log (its scans' poses: the
 /// corrected poses of a corrected log), a join file (7 columns, or 8 with an integer first column: the corrected
 /// poses), the trajectory format (4, 6 or 12 columns), or TUM (8 columns).
 pub fn read_reference(path: &Path) -> Result<Trajectory> {
@@ -251,6 +251,19 @@ pub fn read_reference(path: &Path) -> Result<Trajectory> {
         8 => parse_tum_with(open()?, &name, &limits)?,
         _ => parse_trajectory_with(open()?, &name, &limits)?,
     })
+}
+
+/// The bytes of a trajectory file for `path`: TUM (`timestamp tx ty tz qx qy qz qw`, what evo and most SLAM
+/// evaluation tools read) when its name ends in `.tum`, the program's own format (`timestamp x y theta`, then the
+/// particle count, ESS and covariance) otherwise. [`read_reference`] reads both back.
+pub fn encode_trajectory(path: &Path, trajectory: &Trajectory) -> std::io::Result<Vec<u8>> {
+    let mut buf = Vec::new();
+    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("tum")) {
+        mcl_logs::write_tum(&mut buf, trajectory)?;
+    } else {
+        mcl_logs::write_trajectory(&mut buf, trajectory)?;
+    }
+    Ok(buf)
 }
 
 /// A rigid transform between frames, as given on the command line.
@@ -419,5 +432,27 @@ mod tests {
         assert_eq!(parse_finite("nan"), Err("expected a finite number, got \"nan\"".into()));
         assert!(parse_finite("inf").is_err() && parse_non_negative("-1").is_err() && parse_positive("0").is_err());
         assert_eq!(parse_non_negative("0"), Ok(0.0));
+    }
+
+    #[test]
+    fn a_trajectory_written_as_tum_or_natively_reads_back() {
+        let dir = std::env::temp_dir().join(format!("mcl-inputs-traj-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // Whole-second timestamps: TUM must not be taken for a join file (whose first column is an integer).
+        let t = Trajectory::from_poses([(100.0, Pose2::new(1.0, 2.0, 0.5)), (101.0, Pose2::new(1.5, 2.0, -3.0))]);
+        for name in ["a.tum", "a.TUM", "a.traj"] {
+            let path = dir.join(name);
+            let bytes = encode_trajectory(&path, &t).unwrap();
+            let first = String::from_utf8_lossy(&bytes).lines().nth(1).unwrap().to_string();
+            assert_eq!(first.split_whitespace().count(), if name == "a.traj" { 4 } else { 8 }, "{name}: {first}");
+            std::fs::write(&path, &bytes).unwrap();
+            let back = read_reference(&path).unwrap();
+            assert_eq!(back.points.len(), 2);
+            for (a, b) in back.points.iter().zip(&t.points) {
+                assert_eq!(a.timestamp, b.timestamp, "{name}");
+                assert!(a.pose.distance(&b.pose) < 1e-12 && (a.pose.theta - b.pose.theta).abs() < 1e-12, "{name}");
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

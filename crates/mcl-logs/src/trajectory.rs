@@ -252,12 +252,14 @@ pub fn read_tum_file(path: impl AsRef<Path>) -> Result<Trajectory, LogError> {
     parse_tum(r, &name)
 }
 
-/// Writes a trajectory in the TUM format: z = 0, quaternion (0, 0, sin(θ/2), cos(θ/2)).
+/// Writes a trajectory in the TUM format (what evo reads): z = 0, quaternion (0, 0, sin(θ/2), cos(θ/2)). Timestamps
+/// are written with a decimal point (`100.0`, not `100`), so that a reader never takes the file for a join table,
+/// whose first column is an integer.
 pub fn write_tum(mut out: impl Write, trajectory: &Trajectory) -> std::io::Result<()> {
     writeln!(out, "# timestamp tx ty tz qx qy qz qw")?;
     for p in &trajectory.points {
         let (s, c) = (0.5 * p.pose.theta).sin_cos();
-        writeln!(out, "{} {} {} 0 0 0 {} {}", p.timestamp, p.pose.x, p.pose.y, s, c)?;
+        writeln!(out, "{:?} {} {} 0 0 0 {} {}", p.timestamp, p.pose.x, p.pose.y, s, c)?;
     }
     out.flush()
 }

@@ -18,7 +18,7 @@ use mcl_localizer::limits::{self, Limit};
 use mcl_localizer::localize::{Init, Localizer, RunObserver, RunOptions, UpdateView};
 use mcl_localizer::mapping::{MappingConfig, build_map};
 use mcl_localizer::params::{DualSamplerKind, LocalizationParams, ParamsFile};
-use mcl_logs::{RpeDelta, Trajectory, read_relations_file, read_trajectory_file, write_trajectory};
+use mcl_logs::{RpeDelta, Trajectory, read_relations_file};
 use mcl_sensors::ScanGeometry;
 use std::path::{Path, PathBuf};
 
@@ -78,7 +78,8 @@ pub struct LocalizeArgs {
     /// into the map frame) or map-alignment:FILE:NAME (a line of ALIGNMENT_derived.txt)
     #[arg(long, default_value = "none")]
     pub reference_frame: FrameSpec,
-    /// Write the estimated trajectory here [default: print a summary only]
+    /// Write the estimated trajectory here: TUM (timestamp tx ty tz qx qy qz qw, for evo) when the name ends in .tum,
+    /// else timestamp x y theta n_particles ess and the covariance [default: print a summary only]
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Write PNG snapshots of map, particles, scan and estimate into this folder
@@ -221,8 +222,7 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     progress.finish();
     pictures.finish()?;
     if let Some(p) = &args.out {
-        let mut buf = Vec::new();
-        write_trajectory(&mut buf, &out.trajectory)?;
+        let buf = mcl_localizer::inputs::encode_trajectory(p, &out.trajectory)?;
         atomic_write(p, &buf).with_context(|| format!("writing {}", p.display()))?;
     }
     for line in out.summary(&params, &map.grid, &log) {
@@ -354,7 +354,7 @@ impl<'a> Pictures<'a> {
                   --align map-alignment:ALIGNMENT_derived.txt:csail"
 )]
 pub struct EvaluateArgs {
-    /// The estimated trajectory
+    /// The estimated trajectory: `mcl localize --out`'s format, TUM (8 columns), a join file or a CARMEN log's poses
     #[arg(long)]
     pub estimate: PathBuf,
     /// The reference trajectory
@@ -390,7 +390,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<EvalReport> {
     if let Some(json) = &args.json {
         check_output(json, &[Some(&args.estimate), Some(&args.reference), args.relations.as_deref()])?;
     }
-    let estimate = read_trajectory_file(&args.estimate).map_err(|e| anyhow!("{e}"))?;
+    let estimate = read_reference(&args.estimate)?;
     let reference = read_reference(&args.reference)?;
     let relations = match &args.relations {
         Some(p) => Some(read_relations_file(p).map_err(|e| anyhow!("{e}"))?),
@@ -597,7 +597,7 @@ pub struct RenderArgs {
     /// The map
     #[arg(long)]
     pub map: PathBuf,
-    /// The trajectory to draw
+    /// The trajectory to draw (any format `mcl evaluate --estimate` reads)
     #[arg(long)]
     pub trajectory: PathBuf,
     /// The log, to draw each pose's scan
@@ -634,7 +634,7 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     }
     limits::check(Limit::PictureSide, "--size", args.size as usize)?;
     let map = read_map(&args.map)?;
-    let traj: Trajectory = read_trajectory_file(&args.trajectory).map_err(|e| anyhow!("{e}"))?;
+    let traj: Trajectory = read_reference(&args.trajectory)?;
     if traj.is_empty() {
         bail!("{}: no poses", args.trajectory.display());
     }

@@ -98,6 +98,17 @@ fn csail_tracking_from_the_first_reference_pose_is_accurate_and_deterministic() 
     let again = dir.join("again.traj").display().to_string();
     run(&again);
     assert_eq!(text, std::fs::read_to_string(&again).unwrap());
+    // The same run written as TUM (for evo) holds the same poses and scores the same.
+    let tum = dir.join("csail.tum").display().to_string();
+    run(&tum);
+    let tum_text = std::fs::read_to_string(&tum).unwrap();
+    let rows: Vec<&str> = tum_text.lines().filter(|l| !l.starts_with('#')).collect();
+    assert_eq!(rows.len(), lines.len());
+    assert!(rows.iter().all(|r| r.split_whitespace().count() == 8), "{}", rows[0]);
+    assert!(rows[0].split_whitespace().next().unwrap().contains('.'), "a TUM timestamp has a decimal point");
+    let scored = ok(&["evaluate", "--estimate", &tum, "--reference", &join, "--align", &align]);
+    let tum_rmse = table_value(&String::from_utf8_lossy(&scored.stdout), "ATE position RMSE");
+    assert!((tum_rmse - rmse).abs() < 1e-3, "TUM {tum_rmse} against {rmse}");
 }
 
 #[test]
