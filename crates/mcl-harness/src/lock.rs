@@ -58,13 +58,8 @@ impl FolderLock {
         let created = !dir.is_dir();
         std::fs::create_dir_all(dir).with_context(|| format!("creating the output folder {}", dir.display()))?;
         let path = dir.join(LOCK_FILE);
-        let mut file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .with_context(|| format!("{}: the output folder cannot be written", dir.display()))?;
+        let mut file =
+            open_lock_file(&path).with_context(|| format!("{}: the output folder cannot be written", dir.display()))?;
         let attempt = match shard {
             None => file.try_lock(),
             Some(_) => file.try_lock_shared(),
@@ -116,6 +111,11 @@ impl FolderLock {
     }
 }
 
+/// Opens (creating if needed, never truncating) a lock file for reading the holders' records and writing one's own.
+fn open_lock_file(path: &Path) -> std::io::Result<File> {
+    OpenOptions::new().read(true).write(true).create(true).truncate(false).open(path)
+}
+
 /// An advisory lock on one output that is written as several files (a map's YAML and its image), so that two
 /// processes writing the same output never interleave their files (a YAML of one run beside the image of the
 /// other). The lock file `.NAME.lock` beside the output exists only while the lock is held: it is removed when the
@@ -133,12 +133,7 @@ impl OutputLock {
         let name = output.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let dir = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         let path = dir.join(format!(".{name}.lock"));
-        let mut file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
+        let mut file = open_lock_file(&path)
             .with_context(|| format!("{}: cannot create its lock file {}", output.display(), path.display()))?;
         match file.try_lock() {
             Ok(()) => {}
