@@ -206,9 +206,20 @@ impl CarmenReader {
                     return Ok(());
                 }
             };
-            order.observe(event.timestamp(), line_no, &mut log.summary).map_err(|r| {
-                at.err(self.timestamp_field(), LogErrorKind::TimeBackwards { previous: r.previous, current: r.current })
-            })?;
+            // The timestamp's token: `ipc_timestamp hostname logger_timestamp` end every message read.
+            let token = match self.config.timestamp {
+                TimestampSource::Ipc => tokens[tokens.len() - 3],
+                TimestampSource::Logger => tokens[tokens.len() - 1],
+            };
+            let resolution = crate::model::text_resolution(token);
+            order
+                .observe(event.timestamp(), resolution, line_no, matches!(event, LogEvent::Laser(_)), &mut log.summary)
+                .map_err(|r| {
+                    at.err(
+                        self.timestamp_field(),
+                        LogErrorKind::TimeBackwards { previous: r.previous, current: r.current },
+                    )
+                })?;
             match &event {
                 LogEvent::Laser(_) => log.summary.n_laser += 1,
                 LogEvent::Odometry(_) => log.summary.n_odometry += 1,

@@ -142,7 +142,13 @@ impl CmuReader {
                 }
             };
             order
-                .observe(event.timestamp(), line_no, &mut log.summary)
+                .observe(
+                    event.timestamp(),
+                    crate::model::text_resolution(tokens[tokens.len() - 1]),
+                    line_no,
+                    matches!(event, LogEvent::Laser(_)),
+                    &mut log.summary,
+                )
                 .map_err(|r| at.err("ts", LogErrorKind::TimeBackwards { previous: r.previous, current: r.current }))?;
             match &event {
                 LogEvent::Laser(_) => log.summary.n_laser += 1,

@@ -72,8 +72,8 @@ pub use metrics::{
     relative_pose_error,
 };
 pub use model::{
-    LaserOffset, LaserScan, Log, LogEvent, LogSummary, OdomReading, ScanStep, ScanSteps, TimeOrderPolicy, TimeReversal,
-    Velocity,
+    FixedNoReturn, LaserOffset, LaserScan, Log, LogEvent, LogSummary, OdomReading, ScanStep, ScanSteps,
+    TimeOrderPolicy, TimeReversal, Velocity,
 };
 pub use text::{GZIP_MAGIC, InputLimits, first_data_line, maybe_gunzip, open_input};
 pub use trajectory::{

@@ -38,6 +38,9 @@ use thiserror::Error;
 #[derive(Clone, Debug, PartialEq, Error)]
 #[non_exhaustive]
 pub enum MetricsError {
+    /// The poses cannot be paired as asked (e.g. a reference whose timestamps repeat, paired by time).
+    #[error("{0}")]
+    Association(String),
     /// No pose pairs to evaluate.
     #[error("no pose pairs to evaluate (check the association tolerance and that both trajectories use one clock)")]
     NoPairs,

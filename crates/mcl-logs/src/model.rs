@@ -145,6 +145,17 @@ pub struct TimeReversal {
     pub current: f64,
 }
 
+/// A fixed range value that a log uses for "no return" ([`Log::treat_fixed_no_return`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FixedNoReturn {
+    /// The value, metres.
+    pub value: f64,
+    /// Beams that read it.
+    pub n_beams: usize,
+    /// Their share of the log's finite readings.
+    pub share: f64,
+}
+
 /// What a reader saw: counts of each kind of line, the message types it skipped, and timestamp reversals.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct LogSummary {
@@ -160,10 +171,28 @@ pub struct LogSummary {
     pub n_params: usize,
     /// Lines of message types the reader does not know or does not use, by type, with their counts.
     pub skipped: BTreeMap<String, usize>,
-    /// Number of messages whose timestamp is earlier than their predecessor's.
+    /// Number of messages whose timestamp is earlier than their predecessor's by more than the resolution of the
+    /// two as written (one unit of the last digit: `1.13486e+09` is written to 10⁴ s). Smaller steps back are
+    /// rounding of the log's own text, not reversals.
     pub n_time_reversals: usize,
+    /// Of [`LogSummary::n_time_reversals`], the messages out of place: earlier than the message before them,
+    /// with the message after them nearer in time to the one before than to them (one line with a wrong time, as
+    /// the corrected-pose `ODOM` lines of SLAM-corrected logs have: 0 or leftover values), as opposed to a clock
+    /// that steps back.
+    pub n_isolated_reversals: usize,
+    /// Laser scans earlier than the scan before them (the order of the trajectory a filter writes), by more
+    /// than the text's precision.
+    pub n_laser_reversals: usize,
+    /// The first of them.
+    pub first_laser_reversal: Option<TimeReversal>,
+    /// The largest step back in time of a reversal that is not isolated, seconds (0 without one).
+    pub largest_step_back: f64,
+    /// The first reversal that is not isolated.
+    pub first_step_back: Option<TimeReversal>,
     /// The first [`LogSummary::MAX_REVERSALS_KEPT`] reversals.
     pub time_reversals: Vec<TimeReversal>,
+    /// A fixed "no return" value found and treated by [`Log::treat_fixed_no_return`].
+    pub fixed_no_return: Option<FixedNoReturn>,
     /// Whether the events were reordered by time ([`TimeOrderPolicy::Sort`] and at least one reversal).
     pub sorted: bool,
 }
@@ -239,6 +268,36 @@ impl Log {
         Log { events: events.collect(), ..Log::default() }
     }
 
+    /// Finds a fixed value that the log writes for "no return" although it is below the scans' maximum range (a
+    /// driver that reports 50 m for no echo, say), and reads those beams as no return: each becomes
+    /// `f64::INFINITY` and every scan's `max_range` becomes that value. The value is the largest finite range of
+    /// the log, taken as a code when at least 1% of all beams (and at least 20) read exactly it: a real maximum
+    /// is reached by a few beams, not by a share of all of them, since a measured range varies from beam to beam
+    /// and from scan to scan. Returns what was found, also kept in [`LogSummary::fixed_no_return`].
+    pub fn treat_fixed_no_return(&mut self) -> Option<FixedNoReturn> {
+        let (mut largest, mut at_largest, mut beams) = (f64::NEG_INFINITY, 0usize, 0usize);
+        for r in self.scans().flat_map(|s| s.ranges.iter()).filter(|r| r.is_finite()) {
+            beams += 1;
+            if *r > largest {
+                (largest, at_largest) = (*r, 1);
+            } else if *r == largest {
+                at_largest += 1;
+            }
+        }
+        if at_largest < 20 || at_largest * 100 < beams {
+            return None;
+        }
+        for e in &mut self.events {
+            if let LogEvent::Laser(s) = e {
+                s.ranges.iter_mut().filter(|r| **r == largest).for_each(|r| *r = f64::INFINITY);
+                s.max_range = s.max_range.min(largest);
+            }
+        }
+        let found = FixedNoReturn { value: largest, n_beams: at_largest, share: at_largest as f64 / beams as f64 };
+        self.summary.fixed_no_return = Some(found);
+        Some(found)
+    }
+
     /// Total odometry path length over the scans, metres: the sum of the distances between consecutive scans'
     /// odometry poses.
     pub fn odometry_path_length(&self) -> f64 {
@@ -287,25 +346,74 @@ impl<'a> Iterator for ScanSteps<'a> {
 /// Checks the event's timestamp against the previous one and applies the policy: shared by the readers.
 pub(crate) struct TimeOrderCheck {
     policy: TimeOrderPolicy,
-    previous: Option<f64>,
+    /// The previous message's time and the resolution of its text.
+    previous: Option<(f64, f64)>,
+    /// The last message's reversal, until the next message tells whether it was isolated.
+    pending: Option<TimeReversal>,
+    /// The previous laser scan's time and resolution.
+    previous_laser: Option<(f64, f64)>,
+}
+
+/// The resolution of a number as written: one unit of its last digit (`940.654` → 0.001, `1.13486e+09` → 10⁴,
+/// `12` → 1).
+pub(crate) fn text_resolution(token: &str) -> f64 {
+    let (mantissa, exponent) = match token.find(['e', 'E']) {
+        Some(i) => (&token[..i], token[i + 1..].parse::<i32>().unwrap_or(0)),
+        None => (token, 0),
+    };
+    let decimals = mantissa.split_once('.').map_or(0, |(_, d)| d.chars().filter(char::is_ascii_digit).count());
+    10f64.powi(exponent.saturating_sub(i32::try_from(decimals).unwrap_or(i32::MAX)))
 }
 
 impl TimeOrderCheck {
     pub fn new(policy: TimeOrderPolicy) -> Self {
-        Self { policy, previous: None }
+        Self { policy, previous: None, pending: None, previous_laser: None }
     }
 
-    /// Records `t` from line `line`; returns the reversal when `t` is earlier than the previous timestamp and the
-    /// policy makes it an error.
-    pub fn observe(&mut self, t: f64, line: usize, summary: &mut LogSummary) -> Result<(), TimeReversal> {
-        if let Some(prev) = self.previous.replace(t)
-            && t < prev
+    /// Whether `(t, res)` is earlier than `(than, res_than)` by more than the coarser of the two resolutions: a
+    /// smaller step back is rounding of the text.
+    fn earlier((t, res): (f64, f64), (than, res_than): (f64, f64)) -> bool {
+        than - t > res.max(res_than)
+    }
+
+    /// Records time `t`, written with resolution `resolution` ([`text_resolution`]), from line `line` (`laser` for
+    /// a scan); returns the reversal when `t` is earlier than the previous timestamp and the policy makes it an
+    /// error.
+    pub fn observe(
+        &mut self,
+        t: f64,
+        resolution: f64,
+        line: usize,
+        laser: bool,
+        summary: &mut LogSummary,
+    ) -> Result<(), TimeReversal> {
+        if let Some(r) = self.pending.take() {
+            // Out of place when this message returns to about where the clock was before it.
+            if (t - r.previous).abs() < (t - r.current).abs() {
+                summary.n_isolated_reversals += 1;
+            } else {
+                Self::step_back(r, summary);
+            }
+        }
+        let now = (t, resolution);
+        if laser {
+            if let Some(prev) = self.previous_laser
+                && Self::earlier(now, prev)
+            {
+                summary.n_laser_reversals += 1;
+                summary.first_laser_reversal.get_or_insert(TimeReversal { line, previous: prev.0, current: t });
+            }
+            self.previous_laser = Some(now);
+        }
+        if let Some(prev) = self.previous.replace(now)
+            && Self::earlier(now, prev)
         {
-            let reversal = TimeReversal { line, previous: prev, current: t };
+            let reversal = TimeReversal { line, previous: prev.0, current: t };
             if self.policy == TimeOrderPolicy::Error {
                 return Err(reversal);
             }
             summary.n_time_reversals += 1;
+            self.pending = Some(reversal);
             if summary.time_reversals.len() < LogSummary::MAX_REVERSALS_KEPT {
                 summary.time_reversals.push(reversal);
             }
@@ -313,8 +421,17 @@ impl TimeOrderCheck {
         Ok(())
     }
 
-    /// Applies the end-of-input part of the policy (sorting).
-    pub fn finish(&self, log: &mut Log) {
+    /// Records a reversal that the next message did not undo (or the last message's).
+    fn step_back(r: TimeReversal, summary: &mut LogSummary) {
+        summary.largest_step_back = summary.largest_step_back.max(r.previous - r.current);
+        summary.first_step_back.get_or_insert(r);
+    }
+
+    /// Applies the end-of-input part of the policy (sorting); a reversal at the last message is a step back.
+    pub fn finish(&mut self, log: &mut Log) {
+        if let Some(r) = self.pending.take() {
+            Self::step_back(r, &mut log.summary);
+        }
         if self.policy == TimeOrderPolicy::Sort && log.summary.n_time_reversals > 0 {
             log.events.sort_by(|a, b| a.timestamp().total_cmp(&b.timestamp()));
             log.summary.sorted = true;
@@ -371,14 +488,85 @@ mod tests {
         let mut check = TimeOrderCheck::new(TimeOrderPolicy::Warn);
         for i in 0..100 {
             // 0, 1, 0, 1, ...: every second timestamp goes back.
-            check.observe((i % 2) as f64, i + 1, &mut summary).unwrap();
+            check.observe((i % 2) as f64, 1e-6, i + 1, false, &mut summary).unwrap();
         }
         assert_eq!(summary.n_time_reversals, 49);
         assert_eq!(summary.time_reversals.len(), LogSummary::MAX_REVERSALS_KEPT);
         assert_eq!(summary.time_reversals[0], TimeReversal { line: 3, previous: 1.0, current: 0.0 });
         let mut strict = TimeOrderCheck::new(TimeOrderPolicy::Error);
-        strict.observe(2.0, 1, &mut summary).unwrap();
-        strict.observe(2.0, 2, &mut summary).unwrap();
-        assert_eq!(strict.observe(1.0, 3, &mut summary), Err(TimeReversal { line: 3, previous: 2.0, current: 1.0 }));
+        strict.observe(2.0, 1e-6, 1, false, &mut summary).unwrap();
+        strict.observe(2.0, 1e-6, 2, false, &mut summary).unwrap();
+        assert_eq!(
+            strict.observe(1.0, 1e-6, 3, false, &mut summary),
+            Err(TimeReversal { line: 3, previous: 2.0, current: 1.0 })
+        );
+    }
+
+    #[test]
+    fn text_resolution_is_one_unit_of_the_last_digit() {
+        for (token, res) in [("940.654", 1e-3), ("1.13486e+09", 1e4), ("12", 1.0), ("4.88503", 1e-5), ("2.5E-3", 1e-4)]
+        {
+            assert!((text_resolution(token) / res - 1.0).abs() < 1e-9, "{token}");
+        }
+    }
+
+    #[test]
+    fn time_check_tells_rounding_and_lines_out_of_place_from_steps_back() {
+        let mut summary = LogSummary::default();
+        let mut check = TimeOrderCheck::new(TimeOrderPolicy::Warn);
+        // 1.13486e+09 then 1.13485e+09: one unit of the sixth significant digit, the text's own precision.
+        let timed = [(1.13486e9, true), (1.13485e9, true), (1.13486e9, false)];
+        let res = |t: f64| if t > 1e8 { 1e4 } else { 0.01 };
+        // Then a line without a time and one with a leftover value (out of place), a scan 0.25 s early and
+        // odometry that steps back by 0.5 s and stays there.
+        let rest = [(0.0, false), (1.13486e9, false), (4.39, false), (1.2e9, false)];
+        let clock = [(10.0, false), (20.0, true), (19.75, true), (20.5, false), (20.0, false), (20.1, false)];
+        for (i, (t, laser)) in timed.into_iter().chain(rest).chain(clock).enumerate() {
+            check.observe(t, res(t), i + 1, laser, &mut summary).unwrap();
+        }
+        let mut log = Log { summary, ..Log::default() };
+        check.finish(&mut log);
+        let s = &log.summary;
+        // Reversals: 0.0, 4.39, 10.0 (after 1.2e9: the clock restarts and stays), 19.75, 20.0.
+        // Scans: 1.13486e9, 1.13485e9 (rounding), 20.0 and 19.75 (each earlier than the scan before).
+        assert_eq!((s.n_time_reversals, s.n_isolated_reversals, s.n_laser_reversals), (5, 3, 2), "{s:?}");
+        assert_eq!(s.largest_step_back, 1.2e9 - 10.0);
+        assert_eq!(s.first_step_back.map(|r| r.line), Some(8));
+        assert_eq!(s.first_laser_reversal, Some(TimeReversal { line: 9, previous: 1.13485e9, current: 20.0 }));
+    }
+
+    #[test]
+    fn a_fixed_no_return_value_below_the_maximum_range_is_found_and_read_as_no_return() {
+        let scan = |ranges: Vec<f64>| {
+            LogEvent::Laser(LaserScan {
+                timestamp: 0.0,
+                ranges,
+                angle_min: 0.0,
+                angle_increment: 0.01,
+                max_range: 81.83,
+                laser_pose_in_robot: Pose2::IDENTITY,
+                odom_pose: Pose2::IDENTITY,
+            })
+        };
+        // 100 scans of 10 beams; beam 0 reads 50 m (the code) in every scan, the others vary.
+        let events: Vec<LogEvent> = (0..100)
+            .map(|i| scan((0..10).map(|b| if b == 0 { 50.0 } else { 1.0 + 0.01 * (i * 10 + b) as f64 }).collect()))
+            .collect();
+        let mut log = Log { events, ..Log::default() };
+        let found = log.treat_fixed_no_return().unwrap();
+        assert_eq!((found.value, found.n_beams), (50.0, 100));
+        assert!((found.share - 0.1).abs() < 1e-12);
+        let first = log.scans().next().unwrap();
+        assert!(first.ranges[0].is_infinite() && first.ranges[1] == 1.01 && first.max_range == 50.0);
+        assert_eq!(log.summary.fixed_no_return, Some(found));
+        // A real maximum, reached by a few beams only, is left alone.
+        let events: Vec<LogEvent> = (0..100)
+            .map(|i| {
+                scan((0..10).map(|b| if i < 5 && b == 0 { 30.0 } else { 1.0 + 0.001 * (i * 10 + b) as f64 }).collect())
+            })
+            .collect();
+        let mut log = Log { events, ..Log::default() };
+        assert_eq!(log.treat_fixed_no_return(), None);
+        assert_eq!(log.scans().next().unwrap().ranges[0], 30.0);
     }
 }

@@ -74,12 +74,13 @@ fn line_numbers_count_comments_blank_and_skipped_lines() {
 
 #[test]
 fn timestamps_going_backwards() {
-    let back = "ODOM 0 0 0 0 0 0 2 h 9\nODOM 0 0 0 0 0 0 1 h 10\n";
+    // Two units of the last digit back (one unit could be rounding of times a fraction of a unit apart).
+    let back = "ODOM 0 0 0 0 0 0 3 h 9\nODOM 0 0 0 0 0 0 1 h 10\n";
     let strict = CarmenConfig { time_order: TimeOrderPolicy::Error, ..CarmenConfig::default() };
     check_with(
         &strict,
         back,
-        "case.log:2: field 'ipc_timestamp': timestamp 1 is earlier than the previous message's 2",
+        "case.log:2: field 'ipc_timestamp': timestamp 1 is earlier than the previous message's 3",
     );
     // The logger clock of the same lines runs forward.
     let logger = CarmenConfig { timestamp: TimestampSource::Logger, ..strict.clone() };
