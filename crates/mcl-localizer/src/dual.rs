@@ -348,6 +348,32 @@ impl RealDual {
         Ok(())
     }
 
+    /// The sampler of a localisation run: loaded from `tree` (checked against `map` and `training`, with a hint
+    /// to train a matching one when it does not match), or trained, after `announce` is told how many scans.
+    pub fn for_run(
+        tree: Option<&Path>,
+        map: &OccupancyGrid,
+        training: &DualTraining,
+        announce: impl FnOnce(usize),
+    ) -> Result<Self, crate::Error> {
+        match tree {
+            Some(path) => Self::load(path, map, training).map_err(|e| {
+                crate::Error::input(
+                    path,
+                    format!(
+                        "{e} (train it for this map, this log's laser and these parameters with `mcl tree --map \
+                         ... --params ... --log ... --out {}`)",
+                        path.display()
+                    ),
+                )
+            }),
+            None => {
+                announce(training.scans);
+                Ok(Self::train(map, training)?.0)
+            }
+        }
+    }
+
     /// Reads a sampler saved by [`RealDual::save`] for this map and training configuration; a file made for another
     /// map or configuration is refused.
     /// A path that is not a regular file (a FIFO, a device) is refused before it is opened.

@@ -66,6 +66,36 @@ pub struct EvalReport {
     pub relations_note: Option<String>,
     /// Seconds from the first reference pose to convergence, when the estimate converged.
     pub time_to_converge_s: Option<f64>,
+    /// How the poses were paired: `timestamp`, or `scan order` when the reference's timestamps cannot pair them
+    /// one to one ([`coarse_timestamps`]).
+    pub pairing: String,
+    /// The frames as given (what the table's alignment line reports).
+    pub frames: Frames,
+    /// Reasons not to trust the figures (each a sentence; `mcl evaluate` prints them as warnings).
+    pub warnings: Vec<String>,
+}
+
+/// ATE above which, with an RPE [`ATE_OVER_RPE`] times smaller, the trajectories are taken to be in different
+/// frames (or the estimate to follow the right path at the wrong place), metres.
+pub const FRAME_WARNING_ATE: f64 = 1.0;
+
+/// The ratio of ATE to translational RPE beyond which [`FRAME_WARNING_ATE`] applies. The errors of a filter's
+/// consecutive poses are only partly correlated, so a filter that tracks has an ATE of a few times its RPE over
+/// a second (about 2 on the data folder's logs); an ATE twenty times the RPE is an offset that every pose
+/// shares: a frame (or an alignment) missing, or a converged filter at a wrong place.
+pub const ATE_OVER_RPE: f64 = 20.0;
+
+/// Why a trajectory's timestamps cannot pair it with another one to one, if they cannot: more than 1% of its
+/// poses share their timestamp with an earlier pose (the corrected CSAIL log, for one, has 2 distinct timestamps
+/// over 406 scans), so pairing by time would give many poses the same partner.
+pub fn coarse_timestamps(t: &Trajectory) -> Option<String> {
+    let mut times: Vec<f64> = t.timestamps().collect();
+    times.sort_by(f64::total_cmp);
+    let n = times.len();
+    times.dedup();
+    let repeated = n - times.len();
+    (repeated * 100 > n)
+        .then(|| format!("{} distinct timestamps over {n} poses ({repeated} repeat an earlier one)", times.len()))
 }
 
 /// Evaluates `estimate` against `reference` (and optional relations).
@@ -81,8 +111,29 @@ pub fn evaluate_trajectory(
         Frames::EstimateToReference(t) => (reference.clone(), Alignment::Given(t)),
         Frames::ReferenceToEstimate(t) => (reference.transformed(&t), Alignment::None),
     };
+    let mut warnings = Vec::new();
+    let (association, pairing) = match coarse_timestamps(&reference) {
+        None => (Association::ByTimestamp { tolerance: settings.tolerance }, "timestamp"),
+        Some(why) if reference.len() == estimate.len() => {
+            warnings.push(format!(
+                "the reference's timestamps cannot pair poses one to one ({why}): poses paired by scan order \
+                 instead (both have {} poses)",
+                reference.len()
+            ));
+            (Association::ByIndex, "scan order")
+        }
+        Some(why) => {
+            return Err(mcl_logs::MetricsError::Association(format!(
+                "the reference's timestamps cannot pair poses one to one ({why}), and pairing by scan order needs \
+                 as many estimated poses as reference poses ({} against {}); give a reference with finer \
+                 timestamps (for a corrected CARMEN log, its join file)",
+                estimate.len(),
+                reference.len()
+            )));
+        }
+    };
     let config = EvaluationConfig {
-        association: Association::ByTimestamp { tolerance: settings.tolerance },
+        association,
         alignment,
         within: vec![0.25, 2.0],
         convergence_threshold: settings.converge_threshold,
@@ -104,7 +155,26 @@ pub fn evaluate_trajectory(
         },
     };
     let time_to_converge_s = evaluation.convergence.time_to_converge;
-    Ok(EvalReport { evaluation, relations, relations_note, time_to_converge_s })
+    if let Some(rpe) = &evaluation.rpe {
+        let (ate, rpe) = (evaluation.ate.position.rmse, rpe.translation.rmse);
+        if ate > FRAME_WARNING_ATE && ate > ATE_OVER_RPE * rpe {
+            warnings.push(format!(
+                "ATE {ate:.3} m is {:.0} times the RPE ({rpe:.3} m): the estimate moves like the reference but \
+                 lies elsewhere; are the two in different frames (--align best-fit, transform:... or \
+                 map-alignment:...)? Else the filter tracked a wrong place",
+                ate / rpe.max(1e-12)
+            ));
+        }
+    }
+    Ok(EvalReport {
+        evaluation,
+        relations,
+        relations_note,
+        time_to_converge_s,
+        pairing: pairing.to_string(),
+        frames: settings.frames,
+        warnings,
+    })
 }
 
 impl EvalReport {
@@ -128,11 +198,12 @@ impl EvalReport {
         );
         let h = &e.ate.heading_deg;
         row("ATE rotation RMSE", format!("{:.2}° (mean {:.2}, max {:.2})", h.rmse, h.mean, h.max));
-        let t = e.ate.transform;
-        row(
-            "alignment (estimate → reference)",
-            format!("φ {:.3}°, t ({:.3}, {:.3}) m", t.theta.to_degrees(), t.x, t.y),
-        );
+        let shown = |t: Pose2| format!("φ {:.3}°, t ({:.3}, {:.3}) m", t.theta.to_degrees(), t.x, t.y);
+        match self.frames {
+            Frames::ReferenceToEstimate(t) => row("alignment (reference → map)", shown(t)),
+            _ => row("alignment (estimate → reference)", shown(e.ate.transform)),
+        }
+        row("pairing", format!("by {}", self.pairing));
         if let Some(r) = &e.rpe {
             let delta = match r.delta {
                 RpeDelta::Time(d) => format!("{d} s"),
@@ -150,13 +221,17 @@ impl EvalReport {
             row(&format!("time within {d} m"), format!("{:.1}%", 100.0 * f));
         }
         let c = &e.convergence;
-        row(
-            "converged (error stays ≤ threshold)",
-            match (c.converged_at, c.time_to_converge) {
-                (Some(at), Some(dt)) => format!("at t = {at:.3} s, {dt:.1} s after the first reference pose"),
-                _ => format!("no (final error {:.3} m)", c.final_error),
-            },
-        );
+        match (c.converged_at, c.time_to_converge) {
+            // Within the threshold from the first paired pose on: a tracking run, nothing converged.
+            (Some(_), Some(dt)) if dt <= 0.0 => {
+                row("tracking (error ≤ threshold)", "from the first pose to the last".to_string())
+            }
+            (Some(at), Some(dt)) => row(
+                "converged (error stays ≤ threshold)",
+                format!("at t = {at:.3} s, {dt:.1} s after the first reference pose"),
+            ),
+            _ => row("converged (error stays ≤ threshold)", format!("no (final error {:.3} m)", c.final_error)),
+        }
         if let Some(r) = &self.relations {
             row(
                 "relations (Kümmerle et al. 2009)",

@@ -12,7 +12,7 @@ use mcl_logs::{
     CarmenConfig, CmuConfig, Log, Trajectory, first_data_line, open_input, parse_join_table_with,
     parse_trajectory_with, parse_tum_with, read_carmen_file, read_cmu_file, read_map_alignments_file_with,
 };
-use mcl_maps::RosLoadOptions;
+use mcl_maps::{RosLoadOptions, UnknownFields};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -116,6 +116,8 @@ pub fn read_log(path: &Path, format: Option<LogFormat>) -> Result<(Log, LogForma
         LogFormat::Carmen => read_carmen_file(path, &CarmenConfig { limits, ..CarmenConfig::default() }),
         LogFormat::Cmu => read_cmu_file(path, &CmuConfig { limits, ..CmuConfig::default() }),
     }?;
+    let mut log = log;
+    log.treat_fixed_no_return();
     if log.summary.n_laser == 0 {
         let skipped: Vec<String> = log.summary.skipped.iter().map(|(k, v)| format!("{v} {k}")).collect();
         return Err(Error::input(
@@ -130,18 +132,70 @@ pub fn read_log(path: &Path, format: Option<LogFormat>) -> Result<(Log, LogForma
     Ok((log, format))
 }
 
-/// A warning about timestamps that go backwards (the readers keep the file's order, as some published logs need:
-/// the corrected Intel log has a few swapped messages), naming the file and the first line where it happens.
+/// What to tell a user about timestamps that go backwards (the readers keep the file's order, as some published
+/// logs need), a line starting `warning:` or `note:`, or `None` when there is nothing worth saying:
+/// - laser scans earlier than the message before them: a warning (the trajectory's times will not be in order,
+///   and `mcl evaluate` pairs poses by time);
+/// - an odometry clock that steps back: a note (each scan carries its own odometry pose, so the filter does not
+///   depend on the order of the odometry messages);
+/// - nothing for single odometry lines out of place (the corrected-pose lines of SLAM-corrected logs carry 0 or
+///   leftover values), nor for steps back within the text's precision (the readers do not count them).
 pub fn time_order_warning(path: &Path, log: &Log) -> Option<String> {
-    let first = log.summary.time_reversals.first()?;
+    let s = &log.summary;
+    if let Some(first) = s.first_laser_reversal {
+        return Some(format!(
+            "warning: {}: {} laser scan(s) are earlier than the scan before them (first on line {}: {} after {}); \
+             the scans are used in file order, so the trajectory's times are not in order",
+            path.display(),
+            s.n_laser_reversals,
+            first.line,
+            first.current,
+            first.previous
+        ));
+    }
+    let first = s.first_step_back?;
     Some(format!(
-        "warning: {}:{}: timestamp {} is earlier than the previous message's {} ({} message(s) go back in time); \
-         the messages are used in file order",
+        "note: {}: the odometry clock steps back {} time(s), by at most {:.3} s (first on line {}: {} after {}); \
+         the messages are used in file order: each scan carries its own odometry pose",
         path.display(),
+        s.n_time_reversals - s.n_isolated_reversals,
+        s.largest_step_back,
         first.line,
         first.current,
-        first.previous,
-        log.summary.n_time_reversals
+        first.previous
+    ))
+}
+
+/// A warning when the log writes a fixed value for "no return" below its maximum range, which the reader then
+/// reads as no return ([`Log::treat_fixed_no_return`]).
+pub fn no_return_warning(path: &Path, log: &Log) -> Option<String> {
+    let f = log.summary.fixed_no_return?;
+    Some(format!(
+        "warning: {}: {} beams ({:.1}% of the readings) read exactly {} m, the log's largest value: taken as the \
+         log's code for \"no return\" and read as no return (maximum range {} m)",
+        path.display(),
+        f.n_beams,
+        100.0 * f.share,
+        f.value,
+        f.value
+    ))
+}
+
+/// A warning when a known start pose is not in the map's free space: outside the map, in an occupied cell, or in
+/// an unknown one (a start pose in the wrong frame, or in the wrong units, usually lands there).
+pub fn start_pose_warning(grid: &OccupancyGrid, pose: Pose2) -> Option<String> {
+    let p = pose.position();
+    let (lo, hi) = grid.geometry().world_bounds();
+    let place = match grid.at_world(p).copied() {
+        None => format!("outside the map (x {:.2} to {:.2} m, y {:.2} to {:.2} m)", lo.x, hi.x, lo.y, hi.y),
+        Some(mcl_geometry::Occupancy::Occupied) => "in an occupied cell of the map".to_string(),
+        Some(mcl_geometry::Occupancy::Unknown) => "in an unknown cell of the map".to_string(),
+        Some(mcl_geometry::Occupancy::Free) => return None,
+    };
+    Some(format!(
+        "warning: the start pose ({:.3}, {:.3}) m is {place}: is it in the map's frame and in metres? The \
+         particles start around it all the same",
+        pose.x, pose.y
     ))
 }
 
@@ -154,6 +208,9 @@ pub struct LoadedMap {
     pub path: PathBuf,
     /// The map's name (the file stem without `.yaml`, `.dat` or `.gz`), used to find its alignment.
     pub name: String,
+    /// Warnings about the map, each a line starting `warning: FILE`: keys of the YAML that map_server does not
+    /// define (ignored), and a map whose occupied cells cannot bound its free space ([`few_walls_warning`]).
+    pub warnings: Vec<String>,
 }
 
 /// Checks an output path before anything is read, computed or written: its folder must exist and take a new file
@@ -212,23 +269,62 @@ fn probe_folder(output: &Path) -> Result<()> {
 }
 
 /// Reads a map: a ROS map_server YAML file (`.yaml`, `.yml`) or a CMU map (`.dat`, `.dat.gz`); checks it has free
-/// space.
+/// space. Keys of a map YAML that map_server does not define are warnings, as map_server ignores them
+/// ([`LoadedMap::warnings`]); [`read_map_strict`] refuses them.
 pub fn read_map(path: &Path) -> Result<LoadedMap> {
+    read_map_with(path, UnknownFields::Warn)
+}
+
+/// [`read_map`], with unknown keys of a map YAML as errors (`--strict`).
+pub fn read_map_strict(path: &Path) -> Result<LoadedMap> {
+    read_map_with(path, UnknownFields::Error)
+}
+
+fn read_map_with(path: &Path, unknown_fields: UnknownFields) -> Result<LoadedMap> {
     let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let lower = file_name.to_ascii_lowercase();
     let limits = limits::read_limits()?;
-    let grid = if lower.ends_with(".yaml") || lower.ends_with(".yml") {
-        mcl_maps::load_ros_map_with(path, &RosLoadOptions { limits, ..RosLoadOptions::default() })?.grid
+    let (grid, mut warnings) = if lower.ends_with(".yaml") || lower.ends_with(".yml") {
+        let map = mcl_maps::load_ros_map_with(path, &RosLoadOptions { limits, unknown_fields })?;
+        let ignored = map
+            .meta
+            .warnings
+            .iter()
+            .map(|w| format!("warning: {w}: ignored, as map_server does (--strict refuses it)"));
+        (map.grid, ignored.collect())
     } else if lower.ends_with(".dat") || lower.ends_with(".dat.gz") {
-        mcl_maps::load_cmu_map_with(path, &limits)?.grid
+        (mcl_maps::load_cmu_map_with(path, &limits)?.grid, Vec::new())
     } else {
         return Err(Error::input(path, "unknown map format (expected a ROS map .yaml or a CMU map .dat / .dat.gz)"));
     };
     mcl_maps::require_free_space(&grid).map_err(|e| e.in_file(path))?;
+    warnings.extend(few_walls_warning(&grid).map(|w| format!("warning: {}: {w}", path.display())));
     let name = ["gz", "yaml", "yml", "dat"]
         .iter()
         .fold(file_name.clone(), |n, ext| n.strip_suffix(&format!(".{ext}")).map(str::to_string).unwrap_or(n));
-    Ok(LoadedMap { grid, path: path.to_path_buf(), name })
+    Ok(LoadedMap { grid, path: path.to_path_buf(), name, warnings })
+}
+
+/// A warning when a map's occupied cells cannot bound its free space: free space is enclosed by walls, and the
+/// shortest boundary of a free area `A` is that of a disc, `2√(πA)`; a map whose occupied cells, laid end to end,
+/// come to less than a tenth of that has lost its walls (typically walls drawn in grey, between `free_thresh` and
+/// `occupied_thresh`, read as unknown), and a range sensor has nothing to match.
+pub fn few_walls_warning(grid: &OccupancyGrid) -> Option<String> {
+    let res = grid.resolution();
+    let free_area = grid.free_count() as f64 * res * res;
+    let wall_length = grid.occupied_count() as f64 * res;
+    let bound = 2.0 * (std::f64::consts::PI * free_area).sqrt();
+    (wall_length < 0.1 * bound).then(|| {
+        format!(
+            "only {} occupied cells ({:.1} m of wall) bound {:.0} m² of free space (a boundary of at least {:.0} m \
+             is expected): are the walls drawn in grey, between free_thresh and occupied_thresh? A range sensor \
+             has little to match here",
+            grid.occupied_count(),
+            wall_length,
+            free_area,
+            bound
+        )
+    })
 }
 
 /// Reads a trajectory, a reference or an estimate. The format is taken from the first data line: a CARMEN log (its scans' poses: the
@@ -345,6 +441,32 @@ pub enum InitSpec {
     Uniform,
     /// `first-reference:FILE`: the earliest pose of a reference trajectory; the replay starts at its time.
     FirstReference(PathBuf),
+}
+
+impl InitSpec {
+    /// Where the filter starts and the time the replay starts at: `spec` (a first reference pose mapped by
+    /// `reference_frame`, the replay starting just before its time), else the parameters' `initial_pose`, else
+    /// uniform.
+    pub fn resolve(
+        spec: Option<&InitSpec>,
+        reference_frame: &FrameSpec,
+        initial_pose: Option<Pose2>,
+    ) -> Result<(crate::localize::Init, Option<f64>)> {
+        use crate::localize::Init;
+        Ok(match spec {
+            Some(InitSpec::Known(p)) => (Init::Known(*p), None),
+            Some(InitSpec::Uniform) => (Init::Uniform, None),
+            Some(InitSpec::FirstReference(file)) => {
+                let reference = read_reference(file)?;
+                let frame = reference_frame
+                    .resolve()?
+                    .ok_or_else(|| Error::input(file, "--reference-frame cannot be best-fit"))?;
+                let (t, pose) = first_pose(&reference).ok_or_else(|| Error::input(file, "no pose"))?;
+                (Init::Known(frame.compose(&pose)), Some(t - 1e-6))
+            }
+            None => (initial_pose.map_or(Init::Uniform, Init::Known), None),
+        })
+    }
 }
 
 impl FromStr for InitSpec {

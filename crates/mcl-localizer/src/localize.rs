@@ -147,21 +147,33 @@ pub struct RunOutput {
 }
 
 impl RunOutput {
+    /// The smallest, median (the lower of the two middle ones for an even count) and largest particle count of the
+    /// trajectory's poses, `None` when no pose has filter statistics.
+    pub fn particle_counts(&self) -> Option<(usize, usize, usize)> {
+        let mut counts: Vec<usize> =
+            self.trajectory.points.iter().filter_map(|p| p.stats.as_ref().map(|s| s.n_particles)).collect();
+        counts.sort_unstable();
+        let (&lo, &hi) = (counts.first()?, counts.last()?);
+        Some((lo, counts[(counts.len() - 1) / 2], hi))
+    }
+
     /// What `mcl localize` prints about a finished replay of `log` on `map` with `params`: the counts and times,
     /// the final estimate and the scan fit at the last 10 poses (see [`crate::laser::final_fit`]).
     pub fn summary(&self, params: &LocalizationParams, map: &OccupancyGrid, log: &Log) -> Vec<String> {
         let mut lines = vec![format!(
             "{} scans, {} filter updates ({} without a dual proposal, {} degenerate) in {:.1} s ({:.2} ms per \
-             update); algorithm {}, {} particles",
+             update); algorithm {}",
             self.trajectory.len(),
             self.n_updates,
             self.n_dual_unavailable,
             self.n_degenerate,
             self.seconds,
             1e3 * self.filter_seconds / self.n_updates.max(1) as f64,
-            params.resolved_algorithm(),
-            params.particles
+            params.algorithm_description(),
         )];
+        if let Some((lo, median, hi)) = self.particle_counts().filter(|(lo, _, hi)| lo != hi || params.kld_sampling()) {
+            lines.push(format!("particles used per scan: min {lo}, median {median}, max {hi}"));
+        }
         if let Some(p) = self.trajectory.points.last().map(|p| p.pose) {
             lines.push(format!("final estimate: x {:.3} m, y {:.3} m, theta {:.4} rad", p.x, p.y, p.theta));
         }
@@ -172,6 +184,32 @@ impl RunOutput {
             ));
         }
         lines
+    }
+}
+
+/// The scan fit at the last 10 poses below which `mcl localize` warns that the estimate does not fit the map.
+/// Converged runs on the data folder's logs fit 85–95% (the Wean runs that end in their log's best-fitting cluster
+/// average 0.85–0.92; the global-localisation criterion is 80%), and a pose metres away from the truth in a
+/// building fits 20–40%: below one half the estimate is more likely wrong than right.
+pub const LOW_FIT: f64 = 0.5;
+
+impl RunOutput {
+    /// Reasons not to trust a finished replay (each a line starting `warning:`): the final scan fit below
+    /// [`LOW_FIT`].
+    pub fn warnings(&self, map: &OccupancyGrid, log: &Log) -> Vec<String> {
+        let mut warnings = Vec::new();
+        if let Some(f) = crate::laser::final_fit(map, log, &self.trajectory, 10, 0.2)
+            && f < LOW_FIT
+        {
+            warnings.push(format!(
+                "warning: at the last 10 poses only {:.1}% of the returns end within 0.2 m of an occupied cell \
+                 (below {:.0}%): the estimate does not fit the map; the filter has probably not localised (or \
+                 the map and the log do not go together)",
+                100.0 * f,
+                100.0 * LOW_FIT
+            ));
+        }
+        warnings
     }
 }
 

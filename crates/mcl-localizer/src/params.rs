@@ -22,7 +22,7 @@
 //!   frame's |Δx| and |Δy| with it).
 
 use crate::limits::{self, Limit};
-use mcl_filter::{Algorithm, FilterParams};
+use mcl_filter::{Algorithm, DualShare, DualWeighting, FilterParams};
 use mcl_geometry::Pose2;
 use mcl_geometry::grid::MAX_COORDINATE;
 use mcl_maps::spanned::Spanned;
@@ -205,6 +205,21 @@ pub struct LocalizationParams {
     pub dual_training_scans: usize,
     /// Beams of the simulated training scans and of the features of real scans. Default 60.
     pub dual_beams: usize,
+    /// How dual samples are weighted (`dual_weighting: auto | balance | truncated | per-sample | constant`, with
+    /// `dual_log_c` the ln c of `constant`, and of `auto` when the sampler does not know its density). Default
+    /// `auto` (the balance heuristic for Mixture-MCL).
+    pub dual_weighting: DualWeighting,
+    /// How much of the posterior the dual samples may owe to the belief's uniform floor (`dual_share: cap-floor |
+    /// joint`). Default `cap-floor`.
+    pub dual_share: DualShare,
+    /// nav2 `random_seed`: the seed of the filter's random stream when the command line gives none (nav2's −1,
+    /// a seed from the clock, is taken as "not given": runs here are always reproducible).
+    pub random_seed: Option<u64>,
+    /// Run nav2_amcl's algorithm when no `algorithm` is given: KLD-sampling between `min_particles` and
+    /// `max_particles`, with Augmented MCL's recovery when both recovery alphas are positive. A parameter file
+    /// turns it on when it is in nav2's layout (`amcl: ros__parameters`, `/**`) or gives `min_particles` or
+    /// `max_particles`, and names neither `algorithm` nor `particles`. Default off.
+    pub nav2_algorithm: bool,
 }
 
 impl Default for LocalizationParams {
@@ -249,6 +264,10 @@ impl Default for LocalizationParams {
             dual_sampler: DualSamplerKind::Neighbour,
             dual_training_scans: 300_000,
             dual_beams: 60,
+            dual_weighting: DualWeighting::default(),
+            dual_share: DualShare::default(),
+            random_seed: None,
+            nav2_algorithm: false,
         }
     }
 }
@@ -274,6 +293,15 @@ pub enum ParamsErrorKind {
     UnknownKey {
         /// The nearest known key, if one is close.
         suggestion: Option<String>,
+    },
+    /// A parameter name of ROS 1 amcl, with the nav2 name this program reads (`None`: nav2 has no such parameter).
+    #[error("{}", match .nav2 {
+        Some(n) => format!("a ROS 1 amcl name: nav2, and this program, call it `{n}`"),
+        None => "a ROS 1 amcl parameter that nav2 does not have (ROS 1 plumbing): remove it".to_string(),
+    })]
+    Ros1Name {
+        /// The nav2 key.
+        nav2: Option<&'static str>,
     },
     /// The same key twice.
     #[error("given twice (first on line {first})")]
@@ -352,6 +380,9 @@ pub struct ParamsFile {
     pub lines: Vec<(String, u64)>,
     /// One message per key accepted without effect.
     pub notes: Vec<String>,
+    /// Whether the file is in nav2's layout (`amcl: ros__parameters`, `/**: ros__parameters`, or a document of
+    /// `ros__parameters`).
+    pub nav2_layout: bool,
 }
 
 /// nav2_amcl keys that concern ROS plumbing only: accepted, no effect.
@@ -373,6 +404,61 @@ const PLUMBING_KEYS: &[&str] = &[
 
 /// nav2_amcl's beam-skipping keys: accepted while `do_beamskip` is false.
 const BEAMSKIP_KEYS: &[&str] = &["beam_skip_distance", "beam_skip_error_threshold", "beam_skip_threshold"];
+
+/// nav2_amcl keys of features this program does not have or does differently, accepted with a note saying what
+/// happens here instead (a nav2 file runs unchanged).
+fn nav2_without_effect(key: &str) -> Option<&'static str> {
+    Some(match key {
+        "introspection_mode" => "(ROS 2 service introspection) concerns ROS only and has no effect",
+        "freespace_downsampling" => {
+            "has no effect: uniform poses are drawn from every free cell of the map at its own resolution"
+        }
+        "laser_check_interval" | "map_check_interval" => "concerns ROS only and has no effect",
+        _ => return None,
+    })
+}
+
+/// ROS 1 amcl's names with the nav2 key of the same parameter (`None`: no nav2 counterpart).
+const ROS1_NAMES: &[(&str, Option<&str>)] = &[
+    ("odom_alpha1", Some("alpha1")),
+    ("odom_alpha2", Some("alpha2")),
+    ("odom_alpha3", Some("alpha3")),
+    ("odom_alpha4", Some("alpha4")),
+    ("odom_alpha5", Some("alpha5")),
+    ("odom_model_type", Some("robot_model_type")),
+    ("laser_z_hit", Some("z_hit")),
+    ("laser_z_short", Some("z_short")),
+    ("laser_z_max", Some("z_max")),
+    ("laser_z_rand", Some("z_rand")),
+    ("laser_sigma_hit", Some("sigma_hit")),
+    ("laser_lambda_short", Some("lambda_short")),
+    ("laser_max_beams", Some("max_beams")),
+    ("kld_err", Some("pf_err")),
+    ("kld_z", Some("pf_z")),
+    ("initial_pose_x", Some("initial_pose")),
+    ("initial_pose_y", Some("initial_pose")),
+    ("initial_pose_a", Some("initial_pose")),
+    ("initial_cov_xx", Some("initial_std_xy")),
+    ("initial_cov_yy", Some("initial_std_xy")),
+    ("initial_cov_aa", Some("initial_std_theta_deg")),
+    ("use_map_topic", Some("map_topic")),
+    ("gui_publish_rate", None),
+    ("selective_resampling", None),
+    ("restore_defaults", None),
+    ("receive_map_topic", None),
+];
+
+fn ros1_name(key: &str) -> Option<Option<&'static str>> {
+    ROS1_NAMES.iter().find(|(k, _)| *k == key).map(|(_, n)| *n)
+}
+
+/// Whether `key` is a parameter of amcl (read here, or accepted as nav2's): what a wildcard `/**` block may set.
+fn is_amcl_key(key: &str) -> bool {
+    KNOWN_KEYS.contains(&key)
+        || PLUMBING_KEYS.contains(&key)
+        || BEAMSKIP_KEYS.contains(&key)
+        || nav2_without_effect(key).is_some()
+}
 
 /// Every key this program reads (besides the plumbing and beam-skipping keys).
 pub const KNOWN_KEYS: &[&str] = &[
@@ -418,6 +504,10 @@ pub const KNOWN_KEYS: &[&str] = &[
     "dual_sampler",
     "dual_training_scans",
     "dual_beams",
+    "dual_weighting",
+    "dual_log_c",
+    "dual_share",
+    "random_seed",
     "do_beamskip",
 ];
 
@@ -544,8 +634,28 @@ fn layout(file: &str, line: Option<u64>, message: impl Into<String>) -> ParamsEr
 /// The entries of a YAML mapping, each key with its value.
 type Entries<'a> = &'a [(Spanned<String>, Spanned<Node>)];
 
-/// The mapping that holds the parameters: the document itself (flat layout) or `amcl: ros__parameters`.
-fn parameter_map<'a>(file: &str, root: &'a Spanned<Node>) -> Result<Entries<'a>, ParamsError> {
+/// Where a block of parameters came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Block {
+    /// The document itself (the flat layout).
+    Flat,
+    /// ROS 2's wildcard `/**: ros__parameters:` (or `/**/amcl`), which applies to every node: keys that are not
+    /// amcl's belong to other nodes and are ignored with a note.
+    Wildcard,
+    /// `amcl: ros__parameters:` (or `/amcl`, `/NAMESPACE/amcl`), or a document of `ros__parameters` alone.
+    Node,
+}
+
+/// Whether a top-level key of a ROS 2 parameter file names the amcl node (`amcl`, `/amcl`, `/ns/amcl`, `/**/amcl`).
+fn names_amcl_node(key: &str) -> bool {
+    key == "amcl" || key.ends_with("/amcl")
+}
+
+/// The blocks that hold the parameters, in the order they apply: the document itself (flat layout), or nav2's
+/// layout, where the wildcard `/**: ros__parameters` comes first and the amcl node's `ros__parameters`
+/// (`amcl`, `/amcl`, a namespaced `/ns/amcl`) after it and overrides it, as ROS 2 applies them. Other nodes'
+/// blocks of a full nav2 file (`bt_navigator`, ...) are skipped.
+fn parameter_blocks<'a>(file: &str, root: &'a Spanned<Node>) -> Result<Vec<(Block, Entries<'a>)>, ParamsError> {
     let Node::Map(entries) = &root.value else {
         return Err(layout(
             file,
@@ -571,13 +681,33 @@ fn parameter_map<'a>(file: &str, root: &'a Spanned<Node>) -> Result<Entries<'a>,
             )),
         }
     };
-    if let Some(amcl) = root.value.get("amcl") {
-        return nested(amcl, "amcl");
-    }
     if root.value.get("ros__parameters").is_some() {
-        return nested(root, "the document");
+        return Ok(vec![(Block::Node, nested(root, "the document")?)]);
     }
-    Ok(entries.as_slice())
+    let wildcard: Vec<_> = entries.iter().filter(|(k, _)| k.value == "/**").collect();
+    let nodes: Vec<_> = entries.iter().filter(|(k, _)| names_amcl_node(&k.value)).collect();
+    if wildcard.is_empty() && nodes.is_empty() {
+        return Ok(vec![(Block::Flat, entries.as_slice())]);
+    }
+    if let [_, (second, _), ..] = nodes.as_slice() {
+        return Err(layout(
+            file,
+            line_of(&second.referenced),
+            format!(
+                "a second amcl node block `{}` (the first is `{}`): give one",
+                yaml::shown_text(&second.value),
+                yaml::shown_text(&nodes[0].0.value)
+            ),
+        ));
+    }
+    let mut blocks = Vec::new();
+    for (key, node) in wildcard {
+        blocks.push((Block::Wildcard, nested(node, &key.value)?));
+    }
+    for (key, node) in nodes {
+        blocks.push((Block::Node, nested(node, &key.value)?));
+    }
+    Ok(blocks)
 }
 
 impl LocalizationParams {
@@ -590,26 +720,42 @@ impl LocalizationParams {
             key: line.and_then(|l| yaml::key_on_line(text, l)).map(str::to_string),
             kind: ParamsErrorKind::Syntax(message),
         })?;
-        let entries = parameter_map(file, &root)?;
+        let blocks = parameter_blocks(file, &root)?;
         let mut out = ParamsFile { file: file.to_string(), ..Default::default() };
+        out.nav2_layout = blocks.iter().any(|(b, _)| *b != Block::Flat);
         let p = &mut out.params;
         let mut set_initial_pose: Option<(bool, Option<u64>)> = None;
         let mut initial_pose: Option<Pose2> = None;
         let mut beamskip_on = false;
         let mut beamskip_keys = Vec::new();
         let (mut dual_features, mut dual_sampler) = (None, None);
-        for (key, value) in entries {
+        let (mut log_c, mut weighting) = (None, None);
+        let mut seen: Vec<(String, u64, Block)> = Vec::new();
+        let entries = blocks.iter().flat_map(|(b, e)| e.iter().map(move |entry| (*b, entry)));
+        for (block, (key, value)) in entries {
             let line = line_of(&key.referenced);
             let k = key.value.as_str();
-            if let Some((_, first)) = out.lines.iter().find(|(name, _)| name == k) {
-                return Err(ParamsError {
-                    file: file.to_string(),
-                    line,
-                    key: Some(k.to_string()),
-                    kind: ParamsErrorKind::Duplicate { first: *first },
-                });
+            let at = line.unwrap_or(0);
+            if block == Block::Wildcard && !is_amcl_key(k) {
+                out.notes.push(format!("{file}:{at}: `{k}` under `/**` is not an amcl parameter: ignored"));
+                continue;
             }
-            out.lines.push((k.to_string(), line.unwrap_or(0)));
+            match seen.iter().position(|(name, _, _)| name == k) {
+                // The node's block overrides the wildcard's, as in ROS 2.
+                Some(i) if seen[i].2 == Block::Wildcard && block == Block::Node => {
+                    seen.remove(i);
+                }
+                Some(i) => {
+                    return Err(ParamsError {
+                        file: file.to_string(),
+                        line,
+                        key: Some(k.to_string()),
+                        kind: ParamsErrorKind::Duplicate { first: seen[i].1 },
+                    });
+                }
+                None => {}
+            }
+            seen.push((k.to_string(), at, block));
             let f = Field { file, key: k, line, node: &value.value };
             match k {
                 "algorithm" => {
@@ -713,20 +859,77 @@ impl LocalizationParams {
                         )));
                     }
                 }
+                "random_seed" => {
+                    let v = f.number()?;
+                    if v.fract() != 0.0 || v < -1.0 || v > u64::MAX as f64 {
+                        return Err(f.err(ParamsErrorKind::Range {
+                            value: yaml::shown_number(v),
+                            expected: "an integer >= 0, or -1 (nav2: a seed from the clock)".into(),
+                        }));
+                    }
+                    if v < 0.0 {
+                        out.notes.push(format!(
+                            "{file}:{at}: `random_seed: -1` seeds nav2 from the clock; runs here are reproducible \
+                             and take the seed of --seed"
+                        ));
+                    } else {
+                        p.random_seed = Some(v as u64);
+                    }
+                }
+                "dual_weighting" => {
+                    weighting = Some(f.choice(&[
+                        ("auto", "auto"),
+                        ("balance", "balance"),
+                        ("truncated", "truncated"),
+                        ("per-sample", "per-sample"),
+                        ("constant", "constant"),
+                    ])?)
+                }
+                "dual_log_c" => log_c = Some((f.number()?, line)),
+                "dual_share" => {
+                    p.dual_share = f.choice(&[("cap-floor", DualShare::CapFloor), ("joint", DualShare::Joint)])?
+                }
                 k if PLUMBING_KEYS.contains(&k) => {
-                    out.notes.push(format!("{file}:{}: `{k}` concerns ROS only and has no effect", line.unwrap_or(0)))
+                    out.notes.push(format!("{file}:{at}: `{k}` concerns ROS only and has no effect"))
                 }
                 k if BEAMSKIP_KEYS.contains(&k) => beamskip_keys.push((k.to_string(), line)),
-                _ => {
-                    return Err(ParamsError {
-                        file: file.to_string(),
-                        line,
-                        key: Some(k.to_string()),
-                        kind: ParamsErrorKind::UnknownKey { suggestion: suggest(k) },
-                    });
+                k => {
+                    if let Some(why) = nav2_without_effect(k) {
+                        out.notes.push(format!("{file}:{at}: `{k}` {why}"));
+                        continue;
+                    }
+                    let kind = match ros1_name(k) {
+                        Some(nav2) => ParamsErrorKind::Ros1Name { nav2 },
+                        None => ParamsErrorKind::UnknownKey { suggestion: suggest(k) },
+                    };
+                    return Err(ParamsError { file: file.to_string(), line, key: Some(k.to_string()), kind });
                 }
             }
         }
+        out.lines = seen.into_iter().map(|(k, line, _)| (k, line)).collect();
+        let p = &mut out.params;
+        p.dual_weighting = match (weighting, log_c) {
+            (None | Some("auto"), c) => DualWeighting::Auto { log_c: c.map_or(0.0, |c| c.0) },
+            (Some("constant"), c) => DualWeighting::Constant { log_c: c.map_or(0.0, |c| c.0) },
+            (Some(w), Some((_, line))) => {
+                return Err(ParamsError {
+                    file: file.to_string(),
+                    line,
+                    key: Some("dual_log_c".into()),
+                    kind: ParamsErrorKind::Conflict(format!(
+                        "`dual_log_c` applies to `dual_weighting: constant` or `auto`, not `{w}`"
+                    )),
+                });
+            }
+            (Some("balance"), None) => DualWeighting::Balance,
+            (Some("truncated"), None) => DualWeighting::Truncated,
+            (Some(_), None) => DualWeighting::PerSample,
+        };
+        // nav2's algorithm for a nav2 file, or a file that bounds the particle count, unless it names one.
+        let given = |key: &str| out.lines.iter().any(|(k, _)| k == key);
+        p.nav2_algorithm = !given("algorithm")
+            && !given("particles")
+            && (out.nav2_layout || given("min_particles") || given("max_particles"));
         if !beamskip_on {
             for (k, line) in beamskip_keys {
                 out.notes.push(format!("{file}:{}: `{k}` has no effect (beam skipping is off)", line.unwrap_or(0)));
@@ -785,10 +988,34 @@ impl LocalizationParams {
     /// The algorithm to run: the one given, else `augmented` when both recovery alphas are positive (nav2's
     /// recovery), else `mcl`.
     pub fn resolved_algorithm(&self) -> Algorithm {
+        let recovery = self.recovery_alpha_slow > 0.0 && self.recovery_alpha_fast > 0.0;
         match self.algorithm {
             Some(a) => a,
-            None if self.recovery_alpha_slow > 0.0 && self.recovery_alpha_fast > 0.0 => Algorithm::Augmented,
+            None if recovery => Algorithm::Augmented,
+            None if self.nav2_algorithm => Algorithm::Kld,
             None => Algorithm::Mcl,
+        }
+    }
+
+    /// Whether the run adapts its particle count by KLD-sampling between `min_particles` and `max_particles`:
+    /// `algorithm: kld`, or nav2's algorithm ([`LocalizationParams::nav2_algorithm`], with or without recovery).
+    pub fn kld_sampling(&self) -> bool {
+        self.resolved_algorithm() == Algorithm::Kld || (self.algorithm.is_none() && self.nav2_algorithm)
+    }
+
+    /// What runs, in words: the algorithm and its particle count or bounds, e.g. `augmented with KLD-sampling
+    /// (nav2's algorithm), 500 to 2000 particles`.
+    pub fn algorithm_description(&self) -> String {
+        let algorithm = self.resolved_algorithm();
+        let nav2 = if self.algorithm.is_none() && self.nav2_algorithm { " (nav2's algorithm)" } else { "" };
+        match (self.kld_sampling(), algorithm) {
+            (true, Algorithm::Kld) => {
+                format!("kld{nav2}, {} to {} particles", self.min_particles, self.max_particles)
+            }
+            (true, a) => {
+                format!("{a} with KLD-sampling{nav2}, {} to {} particles", self.min_particles, self.max_particles)
+            }
+            (false, a) => format!("{a}, {} particles", self.particles),
         }
     }
 
@@ -1003,6 +1230,9 @@ impl LocalizationParams {
             max_particles: self.max_particles,
             pf_err: self.pf_err,
             pf_z: self.pf_z,
+            kld: self.kld_sampling(),
+            dual_weighting: self.dual_weighting,
+            dual_share: self.dual_share,
             ..FilterParams::default()
         }
     }
@@ -1038,6 +1268,25 @@ impl LocalizationParams {
 }
 
 impl ParamsFile {
+    /// A note when the file bounds the particle count (`min_particles`, `max_particles`) but `params` (the file's,
+    /// after the command line's changes) run a fixed count, so that the bounds do not go unused silently.
+    pub fn unused_bounds_note(&self, params: &LocalizationParams) -> Option<String> {
+        let given: Vec<&(String, u64)> =
+            self.lines.iter().filter(|(k, _)| k == "min_particles" || k == "max_particles").collect();
+        if given.is_empty() || params.kld_sampling() {
+            return None;
+        }
+        let keys: Vec<String> = given.iter().map(|(k, l)| format!("`{k}` (line {l})")).collect();
+        Some(format!(
+            "{}: {} have no effect: {} runs a fixed count of {} particles (`particles`); KLD-sampling uses them \
+             (`algorithm: kld`, or no `algorithm` and no `particles` for nav2's algorithm)",
+            self.file,
+            keys.join(" and "),
+            params.resolved_algorithm(),
+            params.particles
+        ))
+    }
+
     /// Adds the file name and the key's line to an error of [`LocalizationParams::validate`].
     pub fn locate(&self, mut e: ParamsError) -> ParamsError {
         if e.file.is_empty() {
@@ -1072,7 +1321,9 @@ mod tests {
             "n",
         )
         .unwrap();
-        assert_eq!(flat.params, nested.params);
+        // The nav2 layout runs nav2's algorithm; everything else is the same.
+        assert!(nested.nav2_layout && nested.params.nav2_algorithm && !flat.params.nav2_algorithm);
+        assert_eq!(flat.params, LocalizationParams { nav2_algorithm: false, ..nested.params.clone() });
         assert_eq!(flat.params.motion.alpha1, 0.1);
         assert_eq!(flat.params.max_beams, 30);
         assert_eq!(flat.params.laser_model_type, LaserModelType::Beam);
@@ -1194,5 +1445,114 @@ mod tests {
         }
         // At the limit is accepted.
         assert!(LocalizationParams::parse("dual_beams: 10000\n", "p.yaml").is_ok());
+    }
+
+    #[test]
+    fn the_nav2_file_that_ships_with_ros_2_navigation_runs_unchanged_as_nav2_runs_it() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/nav2/nav2_params.yaml");
+        let file = LocalizationParams::read_file(Path::new(path)).unwrap();
+        let p = &file.params;
+        // KLD-sampling between the file's bounds (its recovery alphas are 0).
+        assert_eq!((p.resolved_algorithm(), p.kld_sampling()), (Algorithm::Kld, true));
+        assert_eq!((p.min_particles, p.max_particles), (500, 2000));
+        let f = p.filter_params();
+        assert!(f.kld && f.min_particles == 500 && f.max_particles == 2000);
+        assert_eq!(p.algorithm_description(), "kld (nav2's algorithm), 500 to 2000 particles");
+        // nav2 keys without effect here are notes naming the line.
+        for key in ["random_seed", "introspection_mode", "base_frame_id", "scan_topic", "beam_skip_distance"] {
+            assert!(file.notes.iter().any(|n| n.contains(&format!("`{key}")) && n.contains(".yaml:")), "{key}");
+        }
+        assert_eq!(p.random_seed, None);
+        assert!(file.unused_bounds_note(p).is_none());
+    }
+
+    #[test]
+    fn nav2_recovery_alphas_run_augmented_mcl_with_kld_sampling() {
+        let text = "amcl:\n  ros__parameters:\n    min_particles: 100\n    max_particles: 700\n    \
+                    recovery_alpha_slow: 0.001\n    recovery_alpha_fast: 0.1\n";
+        let file = LocalizationParams::parse(text, "n.yaml").unwrap();
+        let p = &file.params;
+        assert_eq!((p.resolved_algorithm(), p.kld_sampling()), (Algorithm::Augmented, true));
+        let config = p.filter_params().validate().unwrap();
+        assert_eq!(config.kld().map(|k| (k.min_particles, k.max_particles)), Some((100, 700)));
+        assert!(format!("{:?}", config.injection()).starts_with("Augmented"));
+        assert_eq!(p.algorithm_description(), "augmented with KLD-sampling (nav2's algorithm), 100 to 700 particles");
+        // The same alphas in a flat file without bounds: Augmented MCL with the fixed count, as before.
+        let flat = LocalizationParams::parse("recovery_alpha_slow: 0.001\nrecovery_alpha_fast: 0.1\n", "f").unwrap();
+        assert_eq!((flat.params.resolved_algorithm(), flat.params.kld_sampling()), (Algorithm::Augmented, false));
+        // Bounds in a flat file: nav2's algorithm too; with `algorithm` or `particles`, a fixed count and a note.
+        let bounded = LocalizationParams::parse("max_particles: 3000\n", "b").unwrap();
+        assert!(bounded.params.kld_sampling() && bounded.unused_bounds_note(&bounded.params).is_none());
+        let fixed = LocalizationParams::parse("algorithm: mixture\nmax_particles: 3000\n", "x.yaml").unwrap();
+        assert!(!fixed.params.kld_sampling());
+        let note = fixed.unused_bounds_note(&fixed.params).unwrap();
+        assert!(note.contains("`max_particles` (line 2) have no effect") && note.contains("mixture"), "{note}");
+        let counted = LocalizationParams::parse("particles: 300\nmin_particles: 10\n", "c").unwrap();
+        assert!(!counted.params.kld_sampling() && counted.unused_bounds_note(&counted.params).is_some());
+    }
+
+    #[test]
+    fn the_ros_2_wildcard_block_applies_first_and_the_amcl_block_overrides_it() {
+        let text = "/**:\n  ros__parameters:\n    use_sim_time: true\n    max_beams: 30\n    z_hit: 0.4\n    \
+                    controller_frequency: 20.0\namcl:\n  ros__parameters:\n    max_beams: 40\n";
+        let file = LocalizationParams::parse(text, "w.yaml").unwrap();
+        assert_eq!((file.params.max_beams, file.params.mixture.z_hit), (40, 0.4));
+        assert_eq!(file.lines.iter().find(|(k, _)| k == "max_beams").map(|(_, l)| *l), Some(9));
+        assert!(file.notes.iter().any(|n| n.contains("`controller_frequency` under `/**` is not an amcl parameter")));
+        assert!(file.params.nav2_algorithm);
+        // The wildcard alone, and a namespaced node.
+        let alone = LocalizationParams::parse("/**:\n  ros__parameters:\n    max_beams: 25\n", "a").unwrap();
+        assert_eq!(alone.params.max_beams, 25);
+        let ns = LocalizationParams::parse("/robot1/amcl:\n  ros__parameters:\n    max_beams: 35\n", "s").unwrap();
+        assert_eq!(ns.params.max_beams, 35);
+        // A key twice within one block is still an error, and an unknown key in the amcl block too.
+        let e = err("amcl:\n  ros__parameters:\n    max_beams: 30\n    max_beams: 31\n");
+        assert!(
+            matches!(e.kind, ParamsErrorKind::Duplicate { .. }) || matches!(e.kind, ParamsErrorKind::Syntax(_)),
+            "{e}"
+        );
+        let e = err("/**:\n  ros__parameters:\n    max_beams: 30\namcl:\n  ros__parameters:\n    frobnicate: 1\n");
+        assert_eq!(e.to_string(), "p.yaml:6: parameter 'frobnicate': unknown parameter");
+        let e = err("amcl:\n  ros__parameters: {}\n/amcl:\n  ros__parameters: {}\n");
+        assert!(e.to_string().contains("a second amcl node block"), "{e}");
+    }
+
+    #[test]
+    fn ros_1_names_get_the_nav2_name_and_nav2_keys_without_effect_get_notes() {
+        let e = err("odom_alpha1: 0.2\n");
+        assert_eq!(
+            e.to_string(),
+            "p.yaml:1: parameter 'odom_alpha1': a ROS 1 amcl name: nav2, and this program, call it `alpha1`"
+        );
+        assert_eq!(err("kld_err: 0.01\n").kind, ParamsErrorKind::Ros1Name { nav2: Some("pf_err") });
+        assert_eq!(err("laser_z_hit: 0.9\n").kind, ParamsErrorKind::Ros1Name { nav2: Some("z_hit") });
+        assert_eq!(err("gui_publish_rate: 10\n").kind, ParamsErrorKind::Ros1Name { nav2: None });
+        let file =
+            LocalizationParams::parse("introspection_mode: disabled\nfreespace_downsampling: true\n", "n").unwrap();
+        assert_eq!(file.notes.len(), 2);
+        // A misspelt key still gets the nearest key.
+        assert_eq!(err("z_hitt: 0.5\n").kind, ParamsErrorKind::UnknownKey { suggestion: Some("z_hit".into()) });
+    }
+
+    #[test]
+    fn dual_weighting_dual_share_and_random_seed_are_set_from_a_file() {
+        let p = |t: &str| LocalizationParams::parse(t, "d").unwrap().params;
+        assert_eq!(p("dual_weighting: truncated\n").dual_weighting, DualWeighting::Truncated);
+        assert_eq!(p("dual_weighting: balance\n").dual_weighting, DualWeighting::Balance);
+        assert_eq!(p("dual_weighting: per-sample\n").dual_weighting, DualWeighting::PerSample);
+        assert_eq!(
+            p("dual_weighting: constant\ndual_log_c: -3\n").dual_weighting,
+            DualWeighting::Constant { log_c: -3.0 }
+        );
+        assert_eq!(p("dual_log_c: 2\n").dual_weighting, DualWeighting::Auto { log_c: 2.0 });
+        assert_eq!(p("dual_share: joint\n").dual_share, DualShare::Joint);
+        let f = p("dual_weighting: truncated\ndual_share: joint\n").filter_params();
+        assert_eq!((f.dual_weighting, f.dual_share), (DualWeighting::Truncated, DualShare::Joint));
+        assert!(matches!(err("dual_weighting: balance\ndual_log_c: 1\n").kind, ParamsErrorKind::Conflict(_)));
+        assert!(matches!(err("dual_weighting: heavy\n").kind, ParamsErrorKind::Range { .. }));
+        assert_eq!(p("random_seed: 42\n").random_seed, Some(42));
+        assert_eq!(p("random_seed: -1\n").random_seed, None);
+        assert!(matches!(err("random_seed: 1.5\n").kind, ParamsErrorKind::Range { .. }));
+        assert!(matches!(err("random_seed: -2\n").kind, ParamsErrorKind::Range { .. }));
     }
 }

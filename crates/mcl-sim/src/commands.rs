@@ -10,9 +10,7 @@ use mcl_harness::journal::atomic_write;
 use mcl_harness::progress::Progress;
 use mcl_localizer::dual::{DualTraining, RealDual};
 use mcl_localizer::evaluate::{EvalReport, EvalSettings, Frames, evaluate_trajectory};
-use mcl_localizer::inputs::{
-    FrameSpec, InitSpec, LogFormat, check_output, first_pose, read_log, read_map, read_reference,
-};
+use mcl_localizer::inputs::{FrameSpec, InitSpec, LogFormat, check_output, read_log, read_map, read_reference};
 use mcl_localizer::laser::ScanConversion;
 use mcl_localizer::limits::{self, Limit};
 use mcl_localizer::localize::{Init, Localizer, RunObserver, RunOptions, UpdateView};
@@ -99,21 +97,37 @@ pub struct LocalizeArgs {
     /// the parameters; by default the neighbour sampler on quantile features)
     #[arg(long)]
     pub tree: Option<PathBuf>,
-    /// Seed of the filter's random stream
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// Seed of the filter's random stream [default: the parameter file's random_seed, else 1]
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Log format (carmen or cmu), when sniffing from the first message is not wanted
     #[arg(long, value_parser = parse_format)]
     pub format: Option<LogFormat>,
+    /// Refuse a map YAML with keys map_server does not define [default: warn and ignore them, as map_server does]
+    #[arg(long)]
+    pub strict: bool,
     /// No progress bar
     #[arg(long)]
     pub quiet: bool,
 }
 
+/// Reads a map (unknown keys of a map YAML refused with `strict`, else warnings) and prints its warnings.
+fn load_map(path: &Path, strict: bool) -> Result<mcl_localizer::inputs::LoadedMap> {
+    let map = if strict { mcl_localizer::inputs::read_map_strict(path)? } else { read_map(path)? };
+    for w in &map.warnings {
+        eprintln!("{w}");
+    }
+    Ok(map)
+}
+
 /// Reads a log and prints a warning when its timestamps go back in time.
 fn read_log_noting(path: &Path, format: Option<LogFormat>) -> Result<(mcl_logs::Log, LogFormat)> {
     let (log, format) = read_log(path, format)?;
-    if let Some(w) = mcl_localizer::inputs::time_order_warning(path, &log) {
+    for w in
+        [mcl_localizer::inputs::time_order_warning(path, &log), mcl_localizer::inputs::no_return_warning(path, &log)]
+            .into_iter()
+            .flatten()
+    {
         eprintln!("{w}");
     }
     Ok((log, format))
@@ -148,37 +162,6 @@ fn load_params(path: Option<&Path>, quiet: bool) -> Result<ParamsFile> {
     Ok(file)
 }
 
-/// The learned sampler for a run: loaded from `tree`, or trained.
-fn dual_for(
-    tree: Option<&Path>,
-    map: &mcl_geometry::OccupancyGrid,
-    params: &LocalizationParams,
-    laser: ScanGeometry,
-    log_max_range: f64,
-    quiet: bool,
-) -> Result<RealDual> {
-    let training = DualTraining::of(params, laser, log_max_range, 0);
-    match tree {
-        Some(path) => RealDual::load(path, map, &training).map_err(|e| {
-            anyhow!(
-                "{}: {e} (train it for this map, this log's laser and these parameters with `mcl tree --map ... \
-                 --params ... --log ... --out {}`)",
-                path.display(),
-                path.display()
-            )
-        }),
-        None => {
-            if !quiet {
-                eprintln!(
-                    "training a learned dual sampler on {} synthetic scans (use --tree to reuse one)",
-                    training.scans
-                );
-            }
-            Ok(RealDual::train(map, &training)?.0)
-        }
-    }
-}
-
 /// Runs `mcl localize`.
 pub fn localize(args: &LocalizeArgs) -> Result<()> {
     let inputs = [Some(args.log.as_path()), Some(&args.map), args.params.as_deref(), args.tree.as_deref()];
@@ -193,24 +176,46 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     if let Some(m) = args.particles {
         limits::check(Limit::Particles, "--particles", m)?;
         params.particles = m;
+        if params.kld_sampling() && args.algorithm.is_none() && !args.quiet {
+            eprintln!(
+                "note: --particles {m} sets a fixed particle count; KLD-sampling between min_particles and \
+                 max_particles needs --algorithm kld"
+            );
+        }
+        // A count given on the command line is a fixed count: nav2's adaptive one is left for `kld`.
+        params.nav2_algorithm = false;
+    }
+    if let Some(n) = pfile.unused_bounds_note(&params).filter(|_| !args.quiet) {
+        eprintln!("note: {n}");
     }
     limits::check(Limit::PictureSide, "--render-size", args.render_size as usize)?;
     if args.render_every == Some(0) {
         bail!("--render-every must be at least 1");
     }
-    let map = read_map(&args.map)?;
+    let map = load_map(&args.map, args.strict)?;
     let (log, _) = read_log_noting(&args.log, args.format)?;
     let first_scan = log.scans().next().ok_or_else(|| anyhow!("{}: no scans", args.log.display()))?;
     let max_range = first_scan.max_range;
     let localizer = Localizer::new(&params, &map.grid, max_range).map_err(|e| anyhow!("{}", pfile.locate(e)))?;
-    let (init, start_time) = resolve_init(args, &params)?;
+    let (init, start_time) = InitSpec::resolve(args.init.as_ref(), &args.reference_frame, params.initial_pose)?;
+    if let Init::Known(p) = init
+        && let Some(w) = mcl_localizer::inputs::start_pose_warning(&map.grid, p)
+    {
+        eprintln!("{w}");
+    }
     let dual = if localizer.needs_dual() {
         let laser = localizer.conversion().geometry(first_scan);
-        Some(dual_for(args.tree.as_deref(), &map.grid, &params, laser, max_range, args.quiet)?)
+        let training = DualTraining::of(&params, laser, max_range, 0);
+        Some(RealDual::for_run(args.tree.as_deref(), &map.grid, &training, |n| {
+            if !args.quiet {
+                eprintln!("training a learned dual sampler on {n} synthetic scans (use --tree to reuse one)");
+            }
+        })?)
     } else {
         None
     };
-    let options = RunOptions { init, seed: args.seed, start_time, odometry_errors: None };
+    let seed = args.seed.or(params.random_seed).unwrap_or(1);
+    let options = RunOptions { init, seed, start_time, odometry_errors: None };
     let mut pictures = Pictures::new(args, &map.grid, log.summary.n_laser)?;
     let progress =
         Progress::new("localize", log.summary.n_laser as u64, "scans", args.quiet || log.summary.n_laser <= 50);
@@ -231,26 +236,10 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     if let Some(p) = &args.out {
         say!("trajectory written to {}", p.display());
     }
+    for w in out.warnings(&map.grid, &log) {
+        eprintln!("{w}");
+    }
     Ok(())
-}
-
-/// Where the filter starts, and the time the replay starts at.
-fn resolve_init(args: &LocalizeArgs, params: &LocalizationParams) -> Result<(Init, Option<f64>)> {
-    Ok(match &args.init {
-        Some(InitSpec::Known(p)) => (Init::Known(*p), None),
-        Some(InitSpec::Uniform) => (Init::Uniform, None),
-        Some(InitSpec::FirstReference(file)) => {
-            let reference = read_reference(file)?;
-            let frame =
-                args.reference_frame.resolve()?.ok_or_else(|| anyhow!("--reference-frame cannot be best-fit"))?;
-            let (t, pose) = first_pose(&reference).ok_or_else(|| anyhow!("{}: no pose", file.display()))?;
-            (Init::Known(frame.compose(&pose)), Some(t - 1e-6))
-        }
-        None => match params.initial_pose {
-            Some(p) => (Init::Known(p), None),
-            None => (Init::Uniform, None),
-        },
-    })
 }
 
 /// The pictures of a replay (`--render`, `--gif`): every N-th update drawn; the first failure to write one is kept
@@ -421,6 +410,9 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<EvalReport> {
         use std::io::Write as _;
         let _ = write!(std::io::stdout(), "{}", report.table());
     }
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
     if let Some(p) = &args.json {
         let json = serde_json::to_vec_pretty(&report)?;
         atomic_write(p, &json).with_context(|| format!("writing {}", p.display()))?;
@@ -519,6 +511,9 @@ pub struct TreeArgs {
     /// Print the contents of a sampler file instead of training
     #[arg(long)]
     pub inspect: Option<PathBuf>,
+    /// Refuse a map YAML with keys map_server does not define [default: warn and ignore them, as map_server does]
+    #[arg(long)]
+    pub strict: bool,
 }
 
 /// Runs `mcl tree`.
@@ -535,7 +530,7 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
         params.dual_training_scans = n;
     }
     params.validate().map_err(|e| anyhow!("{}", pfile.locate(e)))?;
-    let map = read_map(map_path)?;
+    let map = load_map(map_path, args.strict)?;
     let (laser, log_max) = match &args.log {
         Some(p) => {
             let (log, _) = read_log_noting(p, None)?;
@@ -577,7 +572,7 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
 }
 
 fn inspect_tree(file: &Path, map: Option<&Path>) -> Result<()> {
-    let map = map.map(|m| read_map(m).map(|map| map.grid)).transpose()?;
+    let map = map.map(|m| load_map(m, false).map(|map| map.grid)).transpose()?;
     for (label, value) in mcl_localizer::dual::describe_file(file, map.as_ref())? {
         say!("{label:<20} {value}");
     }
@@ -624,6 +619,9 @@ pub struct RenderArgs {
     /// Show only a square of this many metres around the trajectory's last pose (a close-up)
     #[arg(long, value_parser = mcl_localizer::inputs::parse_positive)]
     pub window: Option<f64>,
+    /// Refuse a map YAML with keys map_server does not define [default: warn and ignore them, as map_server does]
+    #[arg(long)]
+    pub strict: bool,
 }
 
 /// Runs `mcl render`.
@@ -633,7 +631,7 @@ pub fn render(args: &RenderArgs) -> Result<()> {
         check_output(out, &inputs)?;
     }
     limits::check(Limit::PictureSide, "--size", args.size as usize)?;
-    let map = read_map(&args.map)?;
+    let map = load_map(&args.map, args.strict)?;
     let traj: Trajectory = read_reference(&args.trajectory)?;
     if traj.is_empty() {
         bail!("{}: no poses", args.trajectory.display());

@@ -91,7 +91,8 @@ fn malformed_maps_name_the_file_and_field() {
     for (name, text, at, what) in cases {
         let path = dir.join(name);
         std::fs::write(&path, text).unwrap();
-        let err = fails(&["localize", "--log", &log, "--map", &path.display().to_string(), "--quiet"]);
+        // --strict: a key map_server does not define is an error (by default a warning; tests/trust_warnings.rs).
+        let err = fails(&["localize", "--log", &log, "--map", &path.display().to_string(), "--quiet", "--strict"]);
         assert!(err.contains(at), "{name}: the error does not name `{at}`:\n{err}");
         assert!(err.contains(what), "{name}: the error does not say `{what}`:\n{err}");
     }
