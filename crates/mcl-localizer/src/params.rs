@@ -1,12 +1,14 @@
 //! Localisation parameter files: YAML with the parameter names of ROS nav2_amcl where the concept is the same, so
 //! a nav2 user's file works (every key is described in `docs/parameters.md`).
 //!
-//! Two layouts are read: a flat mapping of parameters, and nav2's nested `amcl: ros__parameters: {...}` (other
-//! top-level nodes of a full nav2 parameter file, such as `bt_navigator`, are ignored). Errors name the file, the
-//! line and the key: an unknown key is an error (with the nearest known key suggested), a value of the wrong type
-//! or out of range is an error naming the field. Keys of nav2_amcl that only concern ROS plumbing (frame names,
-//! topics, tf) are accepted and have no effect; keys of nav2 features this program does not have (beam skipping)
-//! are accepted with a note when they are off and refused when they are on.
+//! Two layouts are read: a flat mapping of parameters, and nav2's nested `amcl: ros__parameters: {...}` (also
+//! `/amcl`, `/ns/amcl`, and ROS 2's wildcard `/**: ros__parameters`, applied first and overridden by the amcl
+//! block; other top-level nodes of a full nav2 parameter file, such as `bt_navigator`, are ignored). Errors name
+//! the file, the line and the key: an unknown key is an error (with the nearest known key suggested, or the nav2
+//! name of a ROS 1 amcl key), a value of the wrong type or out of range is an error naming the field. Keys of
+//! nav2_amcl that only concern ROS plumbing (frame names, topics, tf, introspection) are accepted with a note and
+//! have no effect; keys of nav2 features this program does not have (beam skipping) are accepted with a note when
+//! they are off and refused when they are on.
 //!
 //! Where this program differs from nav2_amcl, on purpose:
 //! - `laser_model_type: likelihood_field` combines beams by the proper product of their likelihoods (nav2 sums
@@ -14,10 +16,11 @@
 //!   the probability of a max-range reading, used only when simulating.
 //! - `laser_model_type: beam` needs `z_hit + z_short + z_max + z_rand = 1` (nav2 does not check; its defaults sum
 //!   to 1.1).
-//! - The particle count of every algorithm but `kld` is `particles` (nav2 always adapts it between
-//!   `min_particles` and `max_particles` by KLD-sampling, which is `algorithm: kld` here).
-//! - nav2 turns recovery on when `recovery_alpha_slow` and `recovery_alpha_fast` are both positive; here that
-//!   selects `algorithm: augmented` unless an algorithm is given.
+//! - nav2 always adapts the particle count between `min_particles` and `max_particles` by KLD-sampling, with
+//!   recovery when `recovery_alpha_slow` and `recovery_alpha_fast` are both positive. A file in nav2's layout (or
+//!   one that bounds the count) without `algorithm` and `particles` runs exactly that
+//!   ([`LocalizationParams::nav2_algorithm`]); otherwise the count of every algorithm but `kld` is `particles`, and
+//!   positive recovery alphas select `algorithm: augmented` unless an algorithm is given.
 //! - `update_min_d` is compared with the distance travelled since the last update (nav2 compares each of the odometry
 //!   frame's |Δx| and |Δy| with it).
 
