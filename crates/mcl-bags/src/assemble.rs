@@ -142,7 +142,11 @@ impl<'c> Collector<'c> {
             return Err(wrong_type(scan_info, LASER_SCAN));
         }
         if self.scans.is_empty() {
-            return Err(BagError::topic(name, &c.scan_topic, BagErrorKind::Invalid("the topic has no messages".into())));
+            return Err(BagError::topic(
+                name,
+                &c.scan_topic,
+                BagErrorKind::Invalid("the topic has no messages".into()),
+            ));
         }
         let odom_info = find(&c.odom_topic);
         let from_topic = match c.odometry {
@@ -173,7 +177,8 @@ impl<'c> Collector<'c> {
             .or_else(|| BASE_FRAME_CANDIDATES.iter().find(|f| self.tf.has_frame(f)).map(|f| (*f).to_owned()))
             .unwrap_or_else(|| BASE_FRAME_CANDIDATES[1].to_owned());
 
-        let mut readings = if from_topic { self.topic_odometry()? } else { self.tf_odometry(&odom_frame, &base_frame)? };
+        let mut readings =
+            if from_topic { self.topic_odometry()? } else { self.tf_odometry(&odom_frame, &base_frame)? };
         readings.sort_by(|a, b| a.0.timestamp.total_cmp(&b.0.timestamp).then(a.1.cmp(&b.1)));
 
         let mut summary = LogSummary { n_lines: self.n_messages, ..LogSummary::default() };
@@ -247,7 +252,8 @@ impl<'c> Collector<'c> {
             .chain(scans.into_iter().map(|(s, seq)| (s.timestamp, seq, LogEvent::Laser(s))))
             .collect();
         events.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let source = if from_topic { c.odom_topic.clone() } else { format!("{} {odom_frame} -> {base_frame}", c.tf_topic) };
+        let source =
+            if from_topic { c.odom_topic.clone() } else { format!("{} {odom_frame} -> {base_frame}", c.tf_topic) };
         let params = vec![
             ("bag.odometry_source".to_owned(), source),
             ("bag.odom_frame".to_owned(), odom_frame),
@@ -481,11 +487,21 @@ mod tests {
     fn a_tilted_laser_is_refused_and_an_unknown_frame_lists_the_frames() {
         let mut tf = TfTree::default();
         let pitch = 0.5f64; // about 57° of tilt
-        tf.add("base_link", "laser", 0.0, 0, Transform3::new([0.0; 3], [0.0, pitch.sin(), 0.0, pitch.cos()]).unwrap(), true);
+        tf.add(
+            "base_link",
+            "laser",
+            0.0,
+            0,
+            Transform3::new([0.0; 3], [0.0, pitch.sin(), 0.0, pitch.cos()]).unwrap(),
+            true,
+        );
         let err = mount(&tf, "base_link", "laser").unwrap_err();
         assert!(err.to_string().contains("tilted 57.3°"), "{err}");
         let err = mount(&tf, "base_link", "camera").unwrap_err();
-        assert_eq!(err.to_string(), "no transform from base_link to camera in the bag's tf; its frames are base_link, laser");
+        assert_eq!(
+            err.to_string(),
+            "no transform from base_link to camera in the bag's tf; its frames are base_link, laser"
+        );
         let same = mount(&TfTree::default(), "base_link", "base_link").unwrap();
         assert_eq!(same, Mount { pose: Pose2::IDENTITY, mirrored: false });
     }

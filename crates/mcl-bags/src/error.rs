@@ -137,7 +137,11 @@ fn shown_topics(topics: &[TopicInfo]) -> String {
     if topics.is_empty() {
         return "no topics".to_string();
     }
-    topics.iter().map(|t| format!("{} ({}, {} messages)", t.name, t.type_name, t.message_count)).collect::<Vec<_>>().join(", ")
+    topics
+        .iter()
+        .map(|t| format!("{} ({}, {} messages)", t.name, t.type_name, t.message_count))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn shown_frames(frames: &[String]) -> String {

@@ -52,7 +52,8 @@ fn le_u32(v: &[u8]) -> Option<u32> {
 /// position and length. Everything must end at or before `end`.
 fn record_at(file: &mut std::fs::File, pos: u64, end: u64) -> Result<(Vec<u8>, u64, u64), String> {
     let mut len = [0u8; 4];
-    let short = |what: &str| format!("the record at byte {pos} ends after {what} (at byte {end}): the file is truncated");
+    let short =
+        |what: &str| format!("the record at byte {pos} ends after {what} (at byte {end}): the file is truncated");
     if pos + 4 > end {
         return Err(short("its header length"));
     }
@@ -125,11 +126,29 @@ pub(crate) fn read(path: &Path, name: &str, budget: &mut Budget, sink: &mut dyn 
     check_layout(path, name, budget)?;
     let bag = RosBag::new(path).map_err(|e| container(name, e))?;
     let mut connections: HashMap<u32, (String, String)> = HashMap::new();
+    let (mut n_connections, mut n_chunk_infos) = (0u64, 0u64);
     for record in bag.index_records() {
-        if let IndexRecord::Connection(c) = record.map_err(|e| container(name, e))? {
-            sink.topic(c.topic, c.tp, "ros1");
-            connections.entry(c.id).or_insert_with(|| (c.topic.to_owned(), c.tp.to_owned()));
+        match record.map_err(|e| container(name, e))? {
+            IndexRecord::Connection(c) => {
+                n_connections += 1;
+                sink.topic(c.topic, c.tp, "ros1");
+                connections.entry(c.id).or_insert_with(|| (c.topic.to_owned(), c.tp.to_owned()));
+            }
+            IndexRecord::ChunkInfo(_) => n_chunk_infos += 1,
+            IndexRecord::IndexData(_) => {}
         }
+    }
+    // An index cut at a record boundary reads without error: its counts tell.
+    if n_connections < u64::from(bag.get_conn_count()) || n_chunk_infos < u64::from(bag.get_chunk_count()) {
+        return Err(damaged(
+            name,
+            format!(
+                "the index has {n_connections} of {} connections and {n_chunk_infos} of {} chunk records: the file is \
+                 truncated",
+                bag.get_conn_count(),
+                bag.get_chunk_count()
+            ),
+        ));
     }
     for record in bag.chunk_records() {
         let ChunkRecord::Chunk(chunk) = record.map_err(|e| container(name, e))? else { continue };
@@ -140,9 +159,9 @@ pub(crate) fn read(path: &Path, name: &str, budget: &mut Budget, sink: &mut dyn 
                     connections.entry(c.id).or_insert_with(|| (c.topic.to_owned(), c.tp.to_owned()));
                 }
                 MessageRecord::MessageData(m) => {
-                    let (topic, type_name) = connections
-                        .get(&m.conn_id)
-                        .ok_or_else(|| damaged(name, format!("a message on connection {} that is not declared", m.conn_id)))?;
+                    let (topic, type_name) = connections.get(&m.conn_id).ok_or_else(|| {
+                        damaged(name, format!("a message on connection {} that is not declared", m.conn_id))
+                    })?;
                     sink.message(topic, type_name, "ros1", m.data)?;
                 }
             }

@@ -127,13 +127,18 @@ fn folder_storages(path: &Path, name: &str) -> Result<Vec<Storage>, BagError> {
             _ => {
                 return Err(BagError::file(
                     &file_name,
-                    BagErrorKind::NotABag { what: format!("a storage file of the folder that is {}", describe(&prefix)) },
+                    BagErrorKind::NotABag {
+                        what: format!("a storage file of the folder that is {}", describe(&prefix)),
+                    },
                 ));
             }
         }
     }
     if found.is_empty() {
-        return Err(BagError::file(name, BagErrorKind::BadFolder("a rosbag2 folder without .mcap or .db3 files".into())));
+        return Err(BagError::file(
+            name,
+            BagErrorKind::BadFolder("a rosbag2 folder without .mcap or .db3 files".into()),
+        ));
     }
     found.sort_by(|a, b| natural_cmp(&a.path.to_string_lossy(), &b.path.to_string_lossy()));
     Ok(found)
@@ -277,11 +282,13 @@ pub(crate) fn walk(
     let mut budget = Budget::new(limit);
     for storage in storages(path)? {
         let file = storage.path.display().to_string();
-        let mut sink = Counter { file: file.clone(), topics: &mut topics, by_name: &mut by_name, seq: &mut seq, f: &mut f };
+        let mut sink =
+            Counter { file: file.clone(), topics: &mut topics, by_name: &mut by_name, seq: &mut seq, f: &mut f };
         let (library, result) = match storage.kind {
-            BagKind::Ros1 => {
-                ("rosbag", catch_unwind(AssertUnwindSafe(|| crate::ros1::read(&storage.path, &file, &mut budget, &mut sink))))
-            }
+            BagKind::Ros1 => (
+                "rosbag",
+                catch_unwind(AssertUnwindSafe(|| crate::ros1::read(&storage.path, &file, &mut budget, &mut sink))),
+            ),
             BagKind::Mcap => (
                 "mcap",
                 catch_unwind(AssertUnwindSafe(|| crate::mcap_bag::read(&storage.path, &file, &mut budget, &mut sink))),

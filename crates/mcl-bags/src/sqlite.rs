@@ -30,7 +30,9 @@ fn check_length(path: &Path, name: &str, file_len: u64) -> Result<(), BagError> 
     if be32(92) == be32(24) && pages > 0 && pages * page_size > file_len {
         return Err(container(
             name,
-            format!("the header declares {pages} pages of {page_size} bytes, the file has {file_len} bytes: it is truncated"),
+            format!(
+                "the header declares {pages} pages of {page_size} bytes, the file has {file_len} bytes: it is truncated"
+            ),
         ));
     }
     Ok(())
@@ -48,13 +50,15 @@ pub(crate) fn read(path: &Path, name: &str, budget: &mut Budget, sink: &mut dyn 
         return Err(container(name, format!("the database is damaged ({check})")));
     }
     let not_rosbag2 = |e: rusqlite::Error| {
-        BagError::file(name, BagErrorKind::NotABag { what: format!("an SQLite database without rosbag2's tables ({e})") })
+        BagError::file(
+            name,
+            BagErrorKind::NotABag { what: format!("an SQLite database without rosbag2's tables ({e})") },
+        )
     };
     let mut topics: HashMap<i64, (String, String, String)> = HashMap::new();
     {
-        let mut stmt = db
-            .prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id")
-            .map_err(not_rosbag2)?;
+        let mut stmt =
+            db.prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id").map_err(not_rosbag2)?;
         let mut rows = stmt.query([]).map_err(|e| container(name, e))?;
         while let Some(row) = rows.next().map_err(|e| container(name, e))? {
             let id: i64 = row.get(0).map_err(|e| container(name, e))?;
@@ -72,9 +76,9 @@ pub(crate) fn read(path: &Path, name: &str, budget: &mut Budget, sink: &mut dyn 
         let data = row.get_ref(1).map_err(|e| container(name, e))?;
         let data = data.as_bytes().map_err(|e| container(name, format!("a message's data: {e}")))?;
         budget.records(data.len() as u64).map_err(|k| BagError::file(name, k))?;
-        let (topic, type_name, format) = topics
-            .get(&topic_id)
-            .ok_or_else(|| container(name, format!("a message of topic id {topic_id}, which the topics table lacks")))?;
+        let (topic, type_name, format) = topics.get(&topic_id).ok_or_else(|| {
+            container(name, format!("a message of topic id {topic_id}, which the topics table lacks"))
+        })?;
         sink.message(topic, type_name, format, data)?;
     }
     Ok(())
