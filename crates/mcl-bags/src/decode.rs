@@ -140,13 +140,17 @@ impl<'a> Cursor<'a> {
     }
 
     /// A sequence's element count, checked against the bytes left: each element takes at least `min_size` bytes.
+    /// Errors report the offset of the count.
     fn count(&mut self, field: &'static str, min_size: u64) -> Result<usize> {
+        self.align(4, field)?;
+        let offset = self.pos;
         let n = self.u32(field)?;
         let needed = u64::from(n) * min_size;
+        let too_long = |c: &Self| BagErrorKind::Truncated { field, offset, needed, remaining: c.remaining() };
         if needed > self.remaining() as u64 {
-            return Err(self.truncated(field, needed));
+            return Err(too_long(self));
         }
-        usize::try_from(n).map_err(|_| self.truncated(field, needed))
+        usize::try_from(n).map_err(|_| too_long(self))
     }
 
     pub fn string(&mut self, field: &'static str) -> Result<String> {
@@ -304,7 +308,7 @@ mod tests {
         }
         fn pad(&mut self, n: usize) {
             if self.cdr {
-                while (self.buf.len() - self.origin) % n != 0 {
+                while !(self.buf.len() - self.origin).is_multiple_of(n) {
                     self.buf.push(0xAA);
                 }
             }

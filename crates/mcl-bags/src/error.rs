@@ -9,8 +9,9 @@ use std::fmt;
 #[derive(Debug, thiserror::Error)]
 #[error("{place}: {kind}")]
 pub struct BagError {
-    /// Where: the file, and the topic and message when the error is about one message.
-    pub place: Place,
+    /// Where: the file, and the topic and message when the error is about one message (boxed, so that results
+    /// stay small).
+    pub place: Box<Place>,
     /// What went wrong.
     pub kind: BagErrorKind,
 }
@@ -151,16 +152,19 @@ fn shown_frames(frames: &[String]) -> String {
 impl BagError {
     /// An error about the whole file.
     pub fn file(file: &str, kind: BagErrorKind) -> Self {
-        Self { place: Place { file: file.to_owned(), topic: None, index: None }, kind }
+        Self { place: Box::new(Place { file: file.to_owned(), topic: None, index: None }), kind }
     }
 
     /// An error about a topic.
     pub fn topic(file: &str, topic: &str, kind: BagErrorKind) -> Self {
-        Self { place: Place { file: file.to_owned(), topic: Some(topic.to_owned()), index: None }, kind }
+        Self { place: Box::new(Place { file: file.to_owned(), topic: Some(topic.to_owned()), index: None }), kind }
     }
 
     /// An error about one message of a topic.
     pub fn message(file: &str, topic: &str, index: u64, kind: BagErrorKind) -> Self {
-        Self { place: Place { file: file.to_owned(), topic: Some(topic.to_owned()), index: Some(index) }, kind }
+        Self {
+            place: Box::new(Place { file: file.to_owned(), topic: Some(topic.to_owned()), index: Some(index) }),
+            kind,
+        }
     }
 }

@@ -80,7 +80,7 @@ impl Transform3 {
     }
 
     /// The projection to the plane: `x`, `y` and the heading of the child's x axis.
-    pub fn to_pose2(&self) -> Pose2 {
+    pub fn to_pose2(self) -> Pose2 {
         let m = self.matrix();
         Pose2::new(self.translation[0], self.translation[1], m[1][0].atan2(m[0][0]))
     }
@@ -99,12 +99,15 @@ pub(crate) struct Step {
     pub dynamic: bool,
 }
 
+/// The samples of a moving link: `(stamp, storage position, value)`.
+type Series = Vec<(f64, u64, Transform3)>;
+
 /// The transforms of a bag: the latest value of each static edge (`/tf_static`) and the time series of each
 /// dynamic edge (`/tf`), in time order.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct TfTree {
     statics: BTreeMap<(String, String), Transform3>,
-    dynamics: BTreeMap<(String, String), Vec<(f64, u64, Transform3)>>,
+    dynamics: BTreeMap<(String, String), Series>,
 }
 
 impl TfTree {
