@@ -178,7 +178,7 @@ impl<'c> Collector<'c> {
             .unwrap_or_else(|| BASE_FRAME_CANDIDATES[1].to_owned());
 
         let mut readings =
-            if from_topic { self.topic_odometry()? } else { self.tf_odometry(&odom_frame, &base_frame)? };
+            if from_topic { self.topic_odometry()? } else { self.tf_odometry(name, &odom_frame, &base_frame)? };
         readings.sort_by(|a, b| a.0.timestamp.total_cmp(&b.0.timestamp).then(a.1.cmp(&b.1)));
 
         let mut summary = LogSummary { n_lines: self.n_messages, ..LogSummary::default() };
@@ -282,9 +282,8 @@ impl<'c> Collector<'c> {
     }
 
     /// The readings of the tf chain `odom_frame → base_frame`, at the stamps of its moving link.
-    fn tf_odometry(&self, odom_frame: &str, base_frame: &str) -> Result<Vec<(OdomReading, u64)>, BagError> {
+    fn tf_odometry(&self, name: &str, odom_frame: &str, base_frame: &str) -> Result<Vec<(OdomReading, u64)>, BagError> {
         let c = self.config;
-        let name = self.files.first().map(String::as_str).unwrap_or("");
         let no_odometry = |why: String| BagError::file(name, BagErrorKind::NoOdometry(why));
         let chain = self.tf.chain(odom_frame, base_frame).ok_or_else(|| {
             let frames = self.tf.frames();
