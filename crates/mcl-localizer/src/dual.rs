@@ -249,6 +249,25 @@ pub struct TrainingReport {
     pub from_cache: bool,
 }
 
+impl TrainingReport {
+    /// What `mcl tree` prints about a sampler trained with `training` in `seconds` and saved to `out` (a file of
+    /// `file_bytes`).
+    pub fn summary(&self, training: &DualTraining, seconds: f64, out: &Path, file_bytes: Option<u64>) -> String {
+        format!(
+            "trained a {} sampler with {} features on {} scans in {seconds:.1} s (simulation {:.1} s, build {:.1} \
+             s), {:.1} MB in memory; wrote {} ({:.1} MB)",
+            training.sampler.name(),
+            training.features.name(),
+            self.scans,
+            self.simulate_s,
+            self.build_s,
+            self.memory_bytes as f64 / 1e6,
+            out.display(),
+            file_bytes.map_or(f64::NAN, |b| b as f64 / 1e6)
+        )
+    }
+}
+
 impl RealDual {
     /// Trains a sampler for `map` (module documentation).
     pub fn train(map: &OccupancyGrid, training: &DualTraining) -> Result<(Self, TrainingReport), DualError> {

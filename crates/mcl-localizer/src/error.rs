@@ -58,6 +58,9 @@ pub enum Error {
     /// A trajectory could not be evaluated.
     #[error(transparent)]
     Metrics(#[from] mcl_logs::MetricsError),
+    /// A ROS bag could not be read.
+    #[error(transparent)]
+    Bag(mcl_bags::BagError),
     /// A filter update failed.
     #[error("filter update at scan {scan} (t = {timestamp})")]
     Step {
@@ -89,6 +92,16 @@ impl From<mcl_logs::LogError> for Error {
             K::LineTooLong { .. } => Error::input_limit(Limit::LineBytes, e),
             K::TooLarge { .. } => Error::input_limit(Limit::InputBytes, e),
             _ => Error::Log(e),
+        }
+    }
+}
+
+/// A bag reader's error; a refusal by the byte limit says how to raise it.
+impl From<mcl_bags::BagError> for Error {
+    fn from(e: mcl_bags::BagError) -> Self {
+        match e.kind {
+            mcl_bags::BagErrorKind::TooLarge { .. } => Error::input_limit(crate::limits::Limit::InputBytes, e),
+            _ => Error::Bag(e),
         }
     }
 }

@@ -24,14 +24,17 @@ pub enum LogFormat {
     Carmen,
     /// CMU 16-831 log (`O` and `L` records in centimetres), plain or gzip.
     Cmu,
+    /// A ROS bag: ROS 1 `.bag`, rosbag2 MCAP or SQLite, or a rosbag2 folder (`mcl_bags`).
+    Bag,
 }
 
 impl LogFormat {
-    /// The name used on command lines (`carmen`, `cmu`).
+    /// The name used on command lines (`carmen`, `cmu`, `bag`).
     pub fn name(&self) -> &'static str {
         match self {
             LogFormat::Carmen => "carmen",
             LogFormat::Cmu => "cmu",
+            LogFormat::Bag => "bag",
         }
     }
 }
@@ -42,9 +45,20 @@ impl FromStr for LogFormat {
         match s {
             "carmen" => Ok(LogFormat::Carmen),
             "cmu" => Ok(LogFormat::Cmu),
-            other => Err(format!("unknown log format `{other}` (expected carmen or cmu)")),
+            "bag" => Ok(LogFormat::Bag),
+            other => Err(format!("unknown log format `{other}` (expected carmen, cmu or bag)")),
         }
     }
+}
+
+/// A log as CARMEN text (what `mcl convert` writes): a header, the parameters, then every event in order (scans
+/// as `FLASER` where that format can hold them, else `ROBOTLASER1`).
+pub fn encode_carmen(log: &Log, out: &Path) -> Result<Vec<u8>> {
+    let name = out.display().to_string();
+    let config = mcl_logs::CarmenWriterConfig { name, ..mcl_logs::CarmenWriterConfig::default() };
+    let mut writer = mcl_logs::CarmenWriter::new(Vec::new(), config)?;
+    writer.write_log(log)?;
+    Ok(writer.into_inner())
 }
 
 /// The first data line of a file (neither blank nor a `#` comment), decompressed if it is gzip, with its number
@@ -79,6 +93,9 @@ const CARMEN_MESSAGES: &[&str] = &[
 /// Comment and blank lines before it are skipped, however many there are (only the `line_bytes` and `input_bytes`
 /// limits bound the reading).
 pub fn sniff_log_format(path: &Path) -> Result<LogFormat> {
+    if mcl_bags::bag_kind(path).is_some() {
+        return Ok(LogFormat::Bag);
+    }
     let (found, lines) = first_line(path)?;
     let Some((line_no, t)) = found else {
         return Err(Error::input(
@@ -107,6 +124,11 @@ pub fn sniff_log_format(path: &Path) -> Result<LogFormat> {
 /// Reads a log (format sniffed when `format` is `None`) and checks that it has laser scans. Timestamps that go
 /// back are kept in file order; [`time_order_warning`] describes them.
 pub fn read_log(path: &Path, format: Option<LogFormat>) -> Result<(Log, LogFormat)> {
+    read_log_with(path, format, &mcl_bags::BagConfig::default())
+}
+
+/// [`read_log`], with the topics and frames of a bag (`bag`; its byte limit is the process's).
+pub fn read_log_with(path: &Path, format: Option<LogFormat>, bag: &mcl_bags::BagConfig) -> Result<(Log, LogFormat)> {
     let format = match format {
         Some(f) => f,
         None => sniff_log_format(path)?,
@@ -115,7 +137,15 @@ pub fn read_log(path: &Path, format: Option<LogFormat>) -> Result<(Log, LogForma
     let log = match format {
         LogFormat::Carmen => read_carmen_file(path, &CarmenConfig { limits, ..CarmenConfig::default() }),
         LogFormat::Cmu => read_cmu_file(path, &CmuConfig { limits, ..CmuConfig::default() }),
+        LogFormat::Bag => {
+            return finish_log(path, mcl_bags::read_bag(path, &mcl_bags::BagConfig { limits, ..bag.clone() })?, format);
+        }
     }?;
+    finish_log(path, log, format)
+}
+
+/// The checks and treatment every log gets after it is read: a fixed no-return value, at least one scan.
+fn finish_log(path: &Path, log: Log, format: LogFormat) -> Result<(Log, LogFormat)> {
     let mut log = log;
     log.treat_fixed_no_return();
     if log.summary.n_laser == 0 {
@@ -414,6 +444,21 @@ impl FromStr for FrameSpec {
 }
 
 impl FrameSpec {
+    /// The frames of an evaluation: `none` the same frame, `best-fit` a fitted alignment, `transform:` maps the
+    /// estimate into the reference's frame, `map-alignment:` the reference into the map's (the alignment file is
+    /// read).
+    pub fn frames(&self) -> Result<crate::evaluate::Frames> {
+        use crate::evaluate::Frames;
+        Ok(match self {
+            FrameSpec::None => Frames::Same,
+            FrameSpec::BestFit => Frames::BestFit,
+            FrameSpec::Transform(t) => Frames::EstimateToReference(*t),
+            spec @ FrameSpec::MapAlignment { .. } => {
+                Frames::ReferenceToEstimate(spec.resolve()?.unwrap_or(Pose2::IDENTITY))
+            }
+        })
+    }
+
     /// The transform, reading the alignment file if needed; `None` for [`FrameSpec::BestFit`].
     pub fn resolve(&self) -> Result<Option<Pose2>> {
         Ok(match self {

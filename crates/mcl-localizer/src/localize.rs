@@ -91,6 +91,23 @@ pub trait RunObserver {
 
 impl RunObserver for () {}
 
+/// An observer made of two closures: one called after every update, one with the progress.
+pub struct Observers<U, P> {
+    /// Called after every filter update.
+    pub update: U,
+    /// Called after every replayed scan with the scans done and the scans to replay.
+    pub progress: P,
+}
+
+impl<U: FnMut(&UpdateView<'_>), P: FnMut(usize, usize)> RunObserver for Observers<U, P> {
+    fn update(&mut self, view: &UpdateView<'_>) {
+        (self.update)(view)
+    }
+    fn progress(&mut self, done: usize, total: usize) {
+        (self.progress)(done, total)
+    }
+}
+
 impl<F: FnMut(&UpdateView<'_>)> RunObserver for F {
     fn update(&mut self, view: &UpdateView<'_>) {
         self(view)

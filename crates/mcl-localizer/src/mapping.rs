@@ -102,6 +102,24 @@ pub struct MappingReport {
     pub endpoint_hit_fraction: f64,
 }
 
+impl MappingReport {
+    /// What `mcl map` prints about a map built at `resolution` and written to `out`.
+    pub fn summary(&self, resolution: f64, out: &std::path::Path) -> String {
+        format!(
+            "{} scans, {} end points -> {} × {} cells at {resolution} m ({} occupied, {} free); {:.1}% of end points \
+             on or next to an occupied cell; wrote {}",
+            self.scans,
+            self.endpoints,
+            self.width,
+            self.height,
+            self.occupied,
+            self.free,
+            100.0 * self.endpoint_hit_fraction,
+            out.display()
+        )
+    }
+}
+
 impl MappingConfig {
     fn validate(&self) -> Result<(), MappingError> {
         let bad = |field, value, expected| Err(MappingError::Config { field, value, expected });

@@ -75,6 +75,15 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// The pose nearest in time to `t`, if one is within `tolerance` seconds of it.
+    pub fn pose_near(&self, t: f64, tolerance: f64) -> Option<Pose2> {
+        self.points
+            .iter()
+            .min_by(|a, b| (a.timestamp - t).abs().total_cmp(&(b.timestamp - t).abs()))
+            .filter(|p| (p.timestamp - t).abs() < tolerance)
+            .map(|p| p.pose)
+    }
+
     /// A trajectory from `(timestamp, pose)` pairs, without filter statistics.
     pub fn from_poses(poses: impl IntoIterator<Item = (f64, Pose2)>) -> Self {
         Self {

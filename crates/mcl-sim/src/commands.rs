@@ -9,11 +9,11 @@ use mcl_geometry::{Point2, Pose2};
 use mcl_harness::journal::atomic_write;
 use mcl_harness::progress::Progress;
 use mcl_localizer::dual::{DualTraining, RealDual};
-use mcl_localizer::evaluate::{EvalReport, EvalSettings, Frames, evaluate_trajectory};
-use mcl_localizer::inputs::{FrameSpec, InitSpec, LogFormat, check_output, read_log, read_map, read_reference};
+use mcl_localizer::evaluate::{EvalReport, EvalSettings, evaluate_trajectory};
+use mcl_localizer::inputs::{FrameSpec, InitSpec, LogFormat, check_output, read_map, read_reference};
 use mcl_localizer::laser::ScanConversion;
 use mcl_localizer::limits::{self, Limit};
-use mcl_localizer::localize::{Init, Localizer, RunObserver, RunOptions, UpdateView};
+use mcl_localizer::localize::{Init, Localizer, Observers, RunOptions, UpdateView};
 use mcl_localizer::mapping::{MappingConfig, build_map};
 use mcl_localizer::params::{DualSamplerKind, LocalizationParams, ParamsFile};
 use mcl_logs::{RpeDelta, Trajectory, read_relations_file};
@@ -51,9 +51,13 @@ fn parse_format(s: &str) -> Result<LogFormat, String> {
                   radians (nav2_amcl's rule; set both to 0 to update at every scan)."
 )]
 pub struct LocalizeArgs {
-    /// The log: CARMEN (.clf, .log, optionally .gz) or CMU (O/L records); the format is sniffed
-    #[arg(long)]
+    /// The log: CARMEN (.clf, .log, optionally .gz), CMU (O/L records) or a ROS bag (ROS 1 .bag, rosbag2 .mcap,
+    /// .db3 or its folder; --scan-topic, --odom-topic); the format is sniffed
+    #[arg(long, visible_alias = "bag")]
     pub log: PathBuf,
+    #[command(flatten)]
+    pub(crate) bag: BagTopics,
+
     /// The map: ROS map_server YAML (with its PGM/PNG), or a CMU map (.dat, .dat.gz)
     #[arg(long)]
     pub map: PathBuf,
@@ -100,7 +104,7 @@ pub struct LocalizeArgs {
     /// Seed of the filter's random stream [default: the parameter file's random_seed, else 1]
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Log format (carmen or cmu), when sniffing from the first message is not wanted
+    /// Log format (carmen, cmu or bag), when sniffing is not wanted
     #[arg(long, value_parser = parse_format)]
     pub format: Option<LogFormat>,
     /// Refuse a map YAML with keys map_server does not define [default: warn and ignore them, as map_server does]
@@ -120,9 +124,22 @@ fn load_map(path: &Path, strict: bool) -> Result<mcl_localizer::inputs::LoadedMa
     Ok(map)
 }
 
+/// The topics of a ROS bag given as a log.
+#[derive(clap::Args, Debug, Clone)]
+pub struct BagTopics {
+    /// Laser topic (sensor_msgs/LaserScan) of a ROS bag given as the log
+    #[arg(long, default_value = "/scan")]
+    pub scan_topic: String,
+    /// Odometry topic (nav_msgs/Odometry) of a ROS bag given as the log; without it, odometry comes from /tf
+    #[arg(long, default_value = "/odom")]
+    pub odom_topic: String,
+}
+
 /// Reads a log and prints a warning when its timestamps go back in time.
-fn read_log_noting(path: &Path, format: Option<LogFormat>) -> Result<(mcl_logs::Log, LogFormat)> {
-    let (log, format) = read_log(path, format)?;
+fn read_log_noting(path: &Path, format: Option<LogFormat>, bag: &BagTopics) -> Result<(mcl_logs::Log, LogFormat)> {
+    let (scan_topic, odom_topic) = (bag.scan_topic.clone(), bag.odom_topic.clone());
+    let config = mcl_bags::BagConfig { scan_topic, odom_topic, ..mcl_bags::BagConfig::default() };
+    let (log, format) = mcl_localizer::inputs::read_log_with(path, format, &config)?;
     for w in
         [mcl_localizer::inputs::time_order_warning(path, &log), mcl_localizer::inputs::no_return_warning(path, &log)]
             .into_iter()
@@ -131,21 +148,6 @@ fn read_log_noting(path: &Path, format: Option<LogFormat>) -> Result<(mcl_logs::
         eprintln!("{w}");
     }
     Ok((log, format))
-}
-
-/// What `mcl localize` does with each update (pictures) and with the progress through the log.
-struct Observer<'a> {
-    on_update: &'a mut dyn FnMut(&UpdateView<'_>),
-    progress: &'a Progress,
-}
-
-impl RunObserver for Observer<'_> {
-    fn update(&mut self, view: &UpdateView<'_>) {
-        (self.on_update)(view)
-    }
-    fn progress(&mut self, done: usize, _total: usize) {
-        self.progress.set(done as u64);
-    }
 }
 
 /// Reads the parameter file (or the defaults) and prints its notes.
@@ -193,7 +195,7 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
         bail!("--render-every must be at least 1");
     }
     let map = load_map(&args.map, args.strict)?;
-    let (log, _) = read_log_noting(&args.log, args.format)?;
+    let (log, _) = read_log_noting(&args.log, args.format, &args.bag)?;
     let first_scan = log.scans().next().ok_or_else(|| anyhow!("{}: no scans", args.log.display()))?;
     let max_range = first_scan.max_range;
     let localizer = Localizer::new(&params, &map.grid, max_range).map_err(|e| anyhow!("{}", pfile.locate(e)))?;
@@ -219,8 +221,8 @@ pub fn localize(args: &LocalizeArgs) -> Result<()> {
     let mut pictures = Pictures::new(args, &map.grid, log.summary.n_laser)?;
     let progress =
         Progress::new("localize", log.summary.n_laser as u64, "scans", args.quiet || log.summary.n_laser <= 50);
-    let mut on_update = |v: &UpdateView<'_>| pictures.update(v);
-    let mut observer = Observer { on_update: &mut on_update, progress: &progress };
+    let update = |v: &UpdateView<'_>| pictures.update(v);
+    let mut observer = Observers { update, progress: |done: usize, _| progress.set(done as u64) };
     let out = localizer
         .run(&log, dual.as_ref(), &options, &mut observer)
         .with_context(|| format!("replaying {}", args.log.display()))?;
@@ -385,14 +387,7 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<EvalReport> {
         Some(p) => Some(read_relations_file(p).map_err(|e| anyhow!("{e}"))?),
         None => None,
     };
-    let frames = match &args.align {
-        FrameSpec::None => Frames::Same,
-        FrameSpec::BestFit => Frames::BestFit,
-        FrameSpec::Transform(t) => Frames::EstimateToReference(*t),
-        spec @ FrameSpec::MapAlignment { .. } => {
-            Frames::ReferenceToEstimate(spec.resolve()?.unwrap_or(Pose2::IDENTITY))
-        }
-    };
+    let frames = args.align.frames()?;
     if args.rpe_seconds < 0.0 || !args.rpe_seconds.is_finite() {
         bail!("--rpe-seconds must be >= 0");
     }
@@ -431,9 +426,12 @@ pub fn evaluate(args: &EvaluateArgs) -> Result<EvalReport> {
                   Example:\n  mcl map --log intel-corrected.log.gz --out intel-built.yaml --resolution 0.05"
 )]
 pub struct MapArgs {
-    /// The log with correct poses
-    #[arg(long)]
+    /// The log with correct poses (CARMEN, CMU or a ROS bag)
+    #[arg(long, visible_alias = "bag")]
     pub log: PathBuf,
+    #[command(flatten)]
+    pub(crate) bag: BagTopics,
+
     /// The map's YAML file; the PGM is written beside it with the same stem
     #[arg(long)]
     pub out: PathBuf,
@@ -443,7 +441,7 @@ pub struct MapArgs {
     /// Readings beyond this range only clear free space, metres
     #[arg(long, default_value_t = 30.0)]
     pub max_range: f64,
-    /// Log format (carmen or cmu), when sniffing is not wanted
+    /// Log format (carmen, cmu or bag), when sniffing is not wanted
     #[arg(long, value_parser = parse_format)]
     pub format: Option<LogFormat>,
 }
@@ -453,23 +451,42 @@ pub fn map(args: &MapArgs) -> Result<()> {
     check_output(&args.out, &[Some(&args.log)])?;
     check_output(&args.out.with_extension("pgm"), &[Some(&args.log)])?;
     let _lock = mcl_harness::lock::OutputLock::acquire(&args.out)?; // the YAML and its PGM are written as a pair
-    let (log, _) = read_log_noting(&args.log, args.format)?;
+    let (log, _) = read_log_noting(&args.log, args.format, &args.bag)?;
     let config = MappingConfig { resolution: args.resolution, max_range: args.max_range, ..MappingConfig::default() };
     let (grid, report) = build_map(&log, &config)?;
     mcl_maps::save_ros_map(&grid, &args.out).map_err(|e| anyhow!("{e}"))?;
-    say!(
-        "{} scans, {} end points -> {} × {} cells at {} m ({} occupied, {} free); {:.1}% of end points on or next to \
-         an occupied cell; wrote {}",
-        report.scans,
-        report.endpoints,
-        report.width,
-        report.height,
-        args.resolution,
-        report.occupied,
-        report.free,
-        100.0 * report.endpoint_hit_fraction,
-        args.out.display()
-    );
+    say!("{}", report.summary(args.resolution, &args.out));
+    Ok(())
+}
+
+/// Flags of `mcl convert`.
+#[derive(clap::Args, Debug, Clone)]
+#[command(
+    about = "Write a log (a ROS bag, or a CMU log) as a CARMEN log",
+    long_about = "Write the laser scans and odometry of a log as a CARMEN log (FLASER with the odometry pose of each \
+                  scan, ODOM, and the laser's mounting in each FLASER's first pose), which every command reads and \
+                  other CARMEN tools read too. Beams without a return are written as 81.91 m.\n\n\
+                  Example:\n  mcl convert --log run.mcap --scan-topic /base_scan --out run.clf"
+)]
+pub struct ConvertArgs {
+    /// The log: a ROS bag (ROS 1 .bag, rosbag2 .mcap, .db3 or its folder), a CMU or a CARMEN log
+    #[arg(long, visible_alias = "bag")]
+    pub log: PathBuf,
+    #[command(flatten)]
+    pub(crate) bag: BagTopics,
+    /// The CARMEN log to write
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Runs `mcl convert`.
+pub fn convert(args: &ConvertArgs) -> Result<()> {
+    check_output(&args.out, &[Some(&args.log)])?;
+    let (log, _) = read_log_noting(&args.log, None, &args.bag)?;
+    let bytes = mcl_localizer::inputs::encode_carmen(&log, &args.out)?;
+    atomic_write(&args.out, &bytes).with_context(|| format!("writing {}", args.out.display()))?;
+    let (scans, odometry) = (log.summary.n_laser, log.odometry().count());
+    say!("{scans} scans and {odometry} odometry readings written to {}", args.out.display());
     Ok(())
 }
 
@@ -499,9 +516,12 @@ pub struct TreeArgs {
     pub params: Option<PathBuf>,
     /// A log of the robot, to take the laser's beams, mounting and maximum range from (needed by the neighbour
     /// sampler) [grid and pool without it: laser at the robot's centre, maximum range from the parameters or
-    /// 81.83 m]
-    #[arg(long)]
+    /// 81.83 m]; a ROS bag too
+    #[arg(long, visible_alias = "bag")]
     pub log: Option<PathBuf>,
+    #[command(flatten)]
+    pub(crate) bag: BagTopics,
+
     /// Where to write the sampler
     #[arg(long, required_unless_present = "inspect")]
     pub out: Option<PathBuf>,
@@ -533,7 +553,7 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
     let map = load_map(map_path, args.strict)?;
     let (laser, log_max) = match &args.log {
         Some(p) => {
-            let (log, _) = read_log_noting(p, None)?;
+            let (log, _) = read_log_noting(p, None, &args.bag)?;
             let s = log.scans().next().ok_or_else(|| anyhow!("{}: no scans", p.display()))?;
             (ScanConversion::of(&params).geometry(s), s.max_range)
         }
@@ -552,20 +572,8 @@ pub fn tree(args: &TreeArgs) -> Result<()> {
     let (dual, report) = RealDual::train(&map.grid, &training)?;
     let train_s = t0.elapsed().as_secs_f64();
     dual.save(out, &map.grid)?;
-    let file_mb = std::fs::metadata(out).map(|m| m.len() as f64 / 1e6).unwrap_or(f64::NAN);
-    say!(
-        "trained a {} sampler with {} features on {} scans in {:.1} s (simulation {:.1} s, build {:.1} s), {:.1} MB \
-         in memory; wrote {} ({:.1} MB)",
-        training.sampler.name(),
-        training.features.name(),
-        report.scans,
-        train_s,
-        report.simulate_s,
-        report.build_s,
-        report.memory_bytes as f64 / 1e6,
-        out.display(),
-        file_mb
-    );
+    let file_bytes = std::fs::metadata(out).map(|m| m.len()).ok();
+    say!("{}", report.summary(&training, train_s, out, file_bytes));
     let fp = dual.fingerprints(&map.grid);
     say!("fingerprints: map {:016x}, training {:016x}", fp.map, fp.features);
     Ok(())
@@ -595,9 +603,12 @@ pub struct RenderArgs {
     /// The trajectory to draw (any format `mcl evaluate --estimate` reads)
     #[arg(long)]
     pub trajectory: PathBuf,
-    /// The log, to draw each pose's scan
-    #[arg(long)]
+    /// The log (or ROS bag), to draw each pose's scan
+    #[arg(long, visible_alias = "bag")]
     pub log: Option<PathBuf>,
+    #[command(flatten)]
+    pub(crate) bag: BagTopics,
+
     /// A reference trajectory to draw beside it
     #[arg(long)]
     pub reference: Option<PathBuf>,
@@ -645,7 +656,7 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     };
     let scans: Vec<(f64, mcl_sensors::RangeScan)> = match &args.log {
         Some(p) => {
-            let (log, _) = read_log_noting(p, None)?;
+            let (log, _) = read_log_noting(p, None, &args.bag)?;
             let conv = mcl_localizer::laser::ScanConversion { laser_pose: None, min_range: None };
             log.scans().map(|s| (s.timestamp, conv.convert(s))).collect()
         }
@@ -658,17 +669,8 @@ pub fn render(args: &RenderArgs) -> Result<()> {
             .filter(|(s, _)| (s - t).abs() < 0.05)
             .map(|(_, s)| s)
     };
-    let ref_at = |t: f64| {
-        reference.as_ref().and_then(|r| {
-            r.points
-                .iter()
-                .min_by(|a, b| (a.timestamp - t).abs().total_cmp(&(b.timestamp - t).abs()))
-                .filter(|p| (p.timestamp - t).abs() < 0.05)
-                .map(|p| p.pose)
-        })
-    };
+    let ref_at = |t: f64| reference.as_ref().and_then(|r| r.pose_near(t, 0.05));
     let grid = match args.window {
-        Some(w) if !(w.is_finite() && w > 0.0) => bail!("--window must be a positive number of metres"),
         Some(w) => {
             let last = traj.points[traj.len() - 1].pose.position();
             super::render::crop(&map.grid, last, w / 2.0)

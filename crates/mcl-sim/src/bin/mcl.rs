@@ -32,6 +32,7 @@ enum Command {
     Evaluate(mcl_sim::commands::EvaluateArgs),
     Map(mcl_sim::commands::MapArgs),
     Tree(mcl_sim::commands::TreeArgs),
+    Convert(mcl_sim::commands::ConvertArgs),
     Render(mcl_sim::commands::RenderArgs),
     /// Draw the particle set of one simulated run after chosen steps (the article's Figs. 4, 6, 11, 14): PNGs of
     /// the map or landmark arena, particles, estimate and true pose, and errors.csv.
@@ -55,6 +56,7 @@ fn main() -> ExitCode {
         Command::Evaluate(args) => mcl_sim::commands::evaluate(&args).map(|_| ()),
         Command::Map(args) => mcl_sim::commands::map(&args),
         Command::Tree(args) => mcl_sim::commands::tree(&args),
+        Command::Convert(args) => mcl_sim::commands::convert(&args),
         Command::Render(args) => mcl_sim::commands::render(&args),
         Command::Snapshot(args) => mcl_sim::snapshot::run(&args),
     });
