@@ -55,6 +55,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("mcl-geometry", &[]),
     ("mcl-maps", &["mcl-geometry"]),
     ("mcl-logs", &["mcl-geometry"]),
+    ("mcl-bags", &["mcl-geometry", "mcl-logs"]),
     ("mcl-density-tree", &["mcl-geometry"]),
     ("mcl-filter", &["mcl-geometry", "mcl-density-tree"]),
     ("mcl-motion", &["mcl-geometry", "mcl-filter"]),
@@ -64,7 +65,16 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("mcl-harness", &["mcl-geometry", "mcl-maps", "mcl-density-tree", "mcl-filter"]),
     (
         "mcl-localizer",
-        &["mcl-geometry", "mcl-maps", "mcl-logs", "mcl-motion", "mcl-sensors", "mcl-density-tree", "mcl-filter"],
+        &[
+            "mcl-geometry",
+            "mcl-maps",
+            "mcl-logs",
+            "mcl-bags",
+            "mcl-motion",
+            "mcl-sensors",
+            "mcl-density-tree",
+            "mcl-filter",
+        ],
     ),
     (
         "mcl-sim",
@@ -72,6 +82,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "mcl-geometry",
             "mcl-maps",
             "mcl-logs",
+            "mcl-bags",
             "mcl-density-tree",
             "mcl-filter",
             "mcl-motion",
