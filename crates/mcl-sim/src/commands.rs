@@ -40,9 +40,14 @@ fn parse_format(s: &str) -> Result<LogFormat, String> {
 #[derive(clap::Args, Debug, Clone)]
 #[command(
     about = "Run a localisation filter over a recorded robot log and a map",
-    long_about = "Run a localisation filter over a recorded robot log (CARMEN or CMU) and a map (ROS map_server \
-                  YAML, or a CMU .dat map), and write the estimated trajectory (one line per scan: timestamp x y theta \
-                  n_particles ess and the covariance).\n\n\
+    long_about = "Run a localisation filter over a recorded robot log (CARMEN, CMU, or a ROS 1 or ROS 2 bag) and a \
+                  map (ROS map_server YAML, or a CMU .dat map), and write the estimated trajectory (TUM for a .tum \
+                  name, else one line per scan: timestamp x y theta n_particles ess and the covariance). A nav2 \
+                  parameter file runs as nav2 runs it (docs/nav2.md); runs that should not be trusted say so on \
+                  stderr.\n\n\
+                  Example (a bag, with nav2's parameter file):\n  \
+                  mcl localize --bag run.mcap --map map.yaml --params nav2_params.yaml --init known:1.0,2.0,0.5 \\\n    \
+                  --out run.tum\n\n\
                   Example (tracking on MIT CSAIL from the first reference pose):\n  \
                   mcl localize --log mit-csail.clf --map csail.yaml \\\n    \
                   --init first-reference:mit-csail-406scans-raw-vs-corrected.txt \\\n    \

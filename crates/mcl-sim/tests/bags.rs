@@ -70,6 +70,11 @@ fn every_bag_format_gives_the_trajectory_of_the_carmen_log_it_holds() {
     let head: Vec<&str> = sqlite.lines().filter(|l| !l.starts_with('#')).collect();
     let full: Vec<&str> = ros1.lines().filter(|l| !l.starts_with('#')).collect();
     assert!(head.len() > 100 && full.starts_with(&head), "{} poses", head.len());
+    // The storage files themselves, not only their folders.
+    let db3 = path(&format!("{fixtures}/mit-csail-ros2-sqlite/mit-csail-ros2-sqlite.db3"));
+    assert_eq!(track(&db3, &dir.join("db3.tum")), sqlite);
+    let file = path(&format!("{fixtures}/mit-csail-ros2-mcap/mit-csail-ros2-mcap.mcap"));
+    assert_eq!(track(&file, &dir.join("file.tum")), mcap);
     // The CARMEN log `mcl convert` writes from the bag holds the same numbers: the same trajectory.
     let clf = dir.join("converted.clf");
     let c = clf.display().to_string();
@@ -93,7 +98,10 @@ fn a_bag_feeds_map_building_and_names_its_topics_when_one_is_missing() {
     assert!(dir.join("intel.pgm").exists());
     let (ok, _, stderr) = mcl(&["localize", "--bag", &bag, "--map", &out, "--scan-topic", "/base_scan", "--quiet"]);
     assert!(!ok && stderr.starts_with("error"), "{stderr}");
-    assert!(stderr.contains("/base_scan") && stderr.contains("/scan (sensor_msgs/msg/LaserScan, 300 messages)"), "{stderr}");
+    assert!(
+        stderr.contains("/base_scan") && stderr.contains("/scan (sensor_msgs/msg/LaserScan, 300 messages)"),
+        "{stderr}"
+    );
     // A file that is neither a log nor a bag is still refused by the log reader.
     let junk = dir.join("junk.bag");
     std::fs::write(&junk, "#ROSBAG V1.2\nnot really\n").unwrap();

@@ -263,3 +263,19 @@ fn corrected_logs_carry_no_time_warning_and_scans_that_go_back_do() {
     let (_, stderr) = runs(&["localize", "--log", &p, "--map", &map, "--init", "known:46.5,41,0", "--quiet"]);
     assert!(stderr.contains("laser scan(s) are earlier than the scan before them"), "{stderr}");
 }
+
+#[test]
+fn a_run_that_converges_later_is_reported_as_converged_not_as_tracking() {
+    let dir = temp_dir("converge");
+    let reference = trajectory(&dir.join("ref.traj"), &wiggle(100, 0.1, 0.0));
+    // 3 m off for the first 2 s, then on the reference.
+    let late: Vec<_> = wiggle(100, 0.1, 0.0)
+        .into_iter()
+        .enumerate()
+        .map(|(i, (t, x, y, th))| (t, x + if i < 20 { 3.0 } else { 0.0 }, y, th))
+        .collect();
+    let estimate = trajectory(&dir.join("late.traj"), &late);
+    let (stdout, _) = runs(&["evaluate", "--estimate", &estimate, "--reference", &reference]);
+    assert!(stdout.contains("converged (error stays ≤ threshold)    at t = 102.000 s, 2.0 s after"), "{stdout}");
+    assert!(!stdout.contains("tracking"), "{stdout}");
+}
