@@ -64,7 +64,8 @@ fn command(kind: &str, file: &str) -> Option<Vec<String>> {
     let alignment = format!("map-alignment:{file}:csail");
     let args: Vec<&str> = match kind {
         "log" | "warn-log" => vec!["localize", "--log", file, "--map", "good.yaml", "--quiet"],
-        "map" => vec!["localize", "--log", "good.clf", "--map", file, "--quiet"],
+        "map" => vec!["localize", "--log", "good.clf", "--map", file, "--quiet", "--strict"],
+        "warn-map" => vec!["localize", "--log", "good.clf", "--map", file, "--quiet"],
         "params" => vec!["localize", "--log", "good.clf", "--map", "good.yaml", "--params", file, "--quiet"],
         "tree" => vec![
             "localize",
@@ -129,7 +130,7 @@ fn every_bad_file_gives_its_error_and_a_nonzero_exit() {
             failures.push(format!("{what}: panicked:\n{stderr}"));
             continue;
         }
-        if case.kind == "warn-log" {
+        if case.kind.starts_with("warn-") {
             if !out.status.success() || !stderr.contains(&case.expected) {
                 failures.push(format!(
                     "{what}: expected success and the warning `{}`, got {}:\n{stderr}",

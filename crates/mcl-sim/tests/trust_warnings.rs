@@ -276,6 +276,6 @@ fn a_run_that_converges_later_is_reported_as_converged_not_as_tracking() {
         .collect();
     let estimate = trajectory(&dir.join("late.traj"), &late);
     let (stdout, _) = runs(&["evaluate", "--estimate", &estimate, "--reference", &reference]);
-    assert!(stdout.contains("converged (error stays ≤ threshold)    at t = 102.000 s, 2.0 s after"), "{stdout}");
+    assert!(stdout.contains("converged (error stays ≤ threshold) at t = 102.000 s, 2.0 s after"), "{stdout}");
     assert!(!stdout.contains("tracking"), "{stdout}");
 }
