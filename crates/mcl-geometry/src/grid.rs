@@ -135,7 +135,7 @@ impl GridGeometry {
         let geometry = Self { width, height, resolution, origin, cos_yaw, sin_yaw, inv_resolution: 1.0 / resolution };
         let (w, h) = (width as f64, height as f64);
         let span = w.max(h) * resolution;
-        if !(span <= 2.0 * MAX_COORDINATE) {
+        if span.is_nan() || span > 2.0 * MAX_COORDINATE {
             return Err(GridError::TooWide { width, height, resolution, span });
         }
         for corner in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)] {

@@ -461,6 +461,94 @@ impl DualSampler for RealDual {
     }
 }
 
+/// What a sampler file holds, as `(label, value)` lines for a person to read (`mcl tree --inspect`): the
+/// fingerprints, the kind of sampler and its configuration, the training tuples it kept and its size in memory.
+/// The file is read in full, so a damaged payload is an error here as it would be when loading. With `map`, a last
+/// line says whether the file was made for that map.
+pub fn describe_file(file: &Path, map: Option<&OccupancyGrid>) -> Result<Vec<(&'static str, String)>, crate::Error> {
+    use mcl_density_tree::persist::read_header;
+    use mcl_density_tree::{NeighbourSampler, load_sampler};
+    mcl_maps::require_regular_file(file)?;
+    let open = || {
+        std::fs::File::open(file).map(std::io::BufReader::new).map_err(|source| crate::Error::Io {
+            path: file.to_path_buf(),
+            action: "open",
+            source,
+        })
+    };
+    let refused = |e: mcl_density_tree::PersistError| crate::Error::input(file, e.to_string());
+    let (fp, kind) = read_header(open()?).map_err(refused)?;
+    let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0);
+    let mut lines = vec![
+        ("file", format!("{} ({:.1} MB)", file.display(), size as f64 / 1e6)),
+        ("map fingerprint", format!("{:016x}", fp.map)),
+        ("training fingerprint", format!("{:016x}", fp.features)),
+    ];
+    match kind {
+        1 => {
+            let s: LearnedSampler = load_sampler(open()?, fp).map_err(refused)?;
+            let st = s.stats();
+            let c = &st.cells;
+            lines.extend([
+                ("sampler", "feature grid with kd-trees (the article's §5)".to_string()),
+                ("features", format!("{} (bins per feature {:?})", s.grid().dim(), st.bins)),
+                ("training tuples", format!("{} accepted, {:?}", st.input.accepted, st.input)),
+                (
+                    "cells",
+                    format!(
+                        "{} total, {} with a tree, {} sparse, {} empty",
+                        c.cells_total, c.cells_with_tree, c.cells_sparse, c.cells_empty
+                    ),
+                ),
+                ("trees", format!("{} ({} leaves, {} nodes)", st.trees, st.leaf_count, st.node_count)),
+                ("memory", format!("{:.1} MB", st.memory_bytes as f64 / 1e6)),
+            ]);
+        }
+        2 => {
+            let s: PoolSampler = load_sampler(open()?, fp).map_err(refused)?;
+            lines.extend([
+                ("sampler", format!("nearest-neighbour pools of {} tuples", s.config().pool_size)),
+                ("features", s.config().feature_dim.to_string()),
+                ("training tuples", format!("{} ({:?})", s.len(), s.input())),
+                ("memory", format!("{:.1} MB", s.memory_bytes() as f64 / 1e6)),
+            ]);
+        }
+        3 => {
+            let s: NeighbourSampler = load_sampler(open()?, fp).map_err(refused)?;
+            let c = s.config();
+            let boxes: Vec<String> = c
+                .scales
+                .iter()
+                .map(|b| format!("{} nearest, ±{} m ±{:.0}°", b.neighbours, b.half_width, b.half_heading.to_degrees()))
+                .collect();
+            let n = s.input();
+            lines.extend([
+                ("sampler", format!("boxes around the nearest training scans ({})", boxes.join("; "))),
+                ("features", format!("{} (rank-normalised, each capped at {} in rank)", c.feature_dim, c.feature_cap)),
+                (
+                    "training tuples",
+                    format!(
+                        "{} of {} offered (dropped: {} non-finite, {} with a bad weight, {} outside the free space \
+                         once rounded to the stored pose steps)",
+                        s.len(),
+                        n.accepted + n.non_finite + n.bad_weight + n.outside_bounds,
+                        n.non_finite,
+                        n.bad_weight,
+                        n.outside_bounds
+                    ),
+                ),
+                ("memory", format!("{:.1} MB", s.memory_bytes() as f64 / 1e6)),
+            ]);
+        }
+        k => return Err(crate::Error::input(file, format!("unknown sampler kind {k}"))),
+    }
+    if let Some(map) = map {
+        let same = map.fingerprint() == fp.map;
+        lines.push(("made for the map", if same { "yes" } else { "no (another map)" }.to_string()));
+    }
+    Ok(lines)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -629,92 +717,4 @@ mod tests {
             let _ = std::fs::remove_file(&path);
         }
     }
-}
-
-/// What a sampler file holds, as `(label, value)` lines for a person to read (`mcl tree --inspect`): the
-/// fingerprints, the kind of sampler and its configuration, the training tuples it kept and its size in memory.
-/// The file is read in full, so a damaged payload is an error here as it would be when loading. With `map`, a last
-/// line says whether the file was made for that map.
-pub fn describe_file(file: &Path, map: Option<&OccupancyGrid>) -> Result<Vec<(&'static str, String)>, crate::Error> {
-    use mcl_density_tree::persist::read_header;
-    use mcl_density_tree::{NeighbourSampler, load_sampler};
-    mcl_maps::require_regular_file(file)?;
-    let open = || {
-        std::fs::File::open(file).map(std::io::BufReader::new).map_err(|source| crate::Error::Io {
-            path: file.to_path_buf(),
-            action: "open",
-            source,
-        })
-    };
-    let refused = |e: mcl_density_tree::PersistError| crate::Error::input(file, e.to_string());
-    let (fp, kind) = read_header(open()?).map_err(refused)?;
-    let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0);
-    let mut lines = vec![
-        ("file", format!("{} ({:.1} MB)", file.display(), size as f64 / 1e6)),
-        ("map fingerprint", format!("{:016x}", fp.map)),
-        ("training fingerprint", format!("{:016x}", fp.features)),
-    ];
-    match kind {
-        1 => {
-            let s: LearnedSampler = load_sampler(open()?, fp).map_err(refused)?;
-            let st = s.stats();
-            let c = &st.cells;
-            lines.extend([
-                ("sampler", "feature grid with kd-trees (the article's §5)".to_string()),
-                ("features", format!("{} (bins per feature {:?})", s.grid().dim(), st.bins)),
-                ("training tuples", format!("{} accepted, {:?}", st.input.accepted, st.input)),
-                (
-                    "cells",
-                    format!(
-                        "{} total, {} with a tree, {} sparse, {} empty",
-                        c.cells_total, c.cells_with_tree, c.cells_sparse, c.cells_empty
-                    ),
-                ),
-                ("trees", format!("{} ({} leaves, {} nodes)", st.trees, st.leaf_count, st.node_count)),
-                ("memory", format!("{:.1} MB", st.memory_bytes as f64 / 1e6)),
-            ]);
-        }
-        2 => {
-            let s: PoolSampler = load_sampler(open()?, fp).map_err(refused)?;
-            lines.extend([
-                ("sampler", format!("nearest-neighbour pools of {} tuples", s.config().pool_size)),
-                ("features", s.config().feature_dim.to_string()),
-                ("training tuples", format!("{} ({:?})", s.len(), s.input())),
-                ("memory", format!("{:.1} MB", s.memory_bytes() as f64 / 1e6)),
-            ]);
-        }
-        3 => {
-            let s: NeighbourSampler = load_sampler(open()?, fp).map_err(refused)?;
-            let c = s.config();
-            let boxes: Vec<String> = c
-                .scales
-                .iter()
-                .map(|b| format!("{} nearest, ±{} m ±{:.0}°", b.neighbours, b.half_width, b.half_heading.to_degrees()))
-                .collect();
-            let n = s.input();
-            lines.extend([
-                ("sampler", format!("boxes around the nearest training scans ({})", boxes.join("; "))),
-                ("features", format!("{} (rank-normalised, each capped at {} in rank)", c.feature_dim, c.feature_cap)),
-                (
-                    "training tuples",
-                    format!(
-                        "{} of {} offered (dropped: {} non-finite, {} with a bad weight, {} outside the free space \
-                         once rounded to the stored pose steps)",
-                        s.len(),
-                        n.accepted + n.non_finite + n.bad_weight + n.outside_bounds,
-                        n.non_finite,
-                        n.bad_weight,
-                        n.outside_bounds
-                    ),
-                ),
-                ("memory", format!("{:.1} MB", s.memory_bytes() as f64 / 1e6)),
-            ]);
-        }
-        k => return Err(crate::Error::input(file, format!("unknown sampler kind {k}"))),
-    }
-    if let Some(map) = map {
-        let same = map.fingerprint() == fp.map;
-        lines.push(("made for the map", if same { "yes" } else { "no (another map)" }.to_string()));
-    }
-    Ok(lines)
 }

@@ -228,10 +228,10 @@ fn images_are_refused_or_become_occupancy_grids() {
         })
         .collect();
     let mutator = |rng: &mut Rng, seed: &[u8], donors: &[Vec<u8>]| {
-        if rng.one_in(3) {
-            if let Some(png) = mutate_png(rng, seed, donors) {
-                return png;
-            }
+        if rng.one_in(3)
+            && let Some(png) = mutate_png(rng, seed, donors)
+        {
+            return png;
         }
         mutate(rng, seed, donors)
     };

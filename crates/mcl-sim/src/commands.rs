@@ -62,7 +62,6 @@ pub struct LocalizeArgs {
     pub log: PathBuf,
     #[command(flatten)]
     pub(crate) bag: BagTopics,
-
     /// The map: ROS map_server YAML (with its PGM/PNG), or a CMU map (.dat, .dat.gz)
     #[arg(long)]
     pub map: PathBuf,
@@ -436,7 +435,6 @@ pub struct MapArgs {
     pub log: PathBuf,
     #[command(flatten)]
     pub(crate) bag: BagTopics,
-
     /// The map's YAML file; the PGM is written beside it with the same stem
     #[arg(long)]
     pub out: PathBuf,
@@ -526,7 +524,6 @@ pub struct TreeArgs {
     pub log: Option<PathBuf>,
     #[command(flatten)]
     pub(crate) bag: BagTopics,
-
     /// Where to write the sampler
     #[arg(long, required_unless_present = "inspect")]
     pub out: Option<PathBuf>,
@@ -613,7 +610,6 @@ pub struct RenderArgs {
     pub log: Option<PathBuf>,
     #[command(flatten)]
     pub(crate) bag: BagTopics,
-
     /// A reference trajectory to draw beside it
     #[arg(long)]
     pub reference: Option<PathBuf>,
