@@ -215,6 +215,13 @@ pub struct LocalizationParams {
     /// How much of the posterior the dual samples may owe to the belief's uniform floor (`dual_share: cap-floor |
     /// joint`). Default `cap-floor`.
     pub dual_share: DualShare,
+    /// KLD-sampling's bin size in x and y, metres (nav2 fixes it at 0.5). Default 0.5.
+    pub kld_bin_xy: f64,
+    /// KLD-sampling's bin size in heading, degrees (nav2 fixes it at 10). Default 10.
+    pub kld_bin_theta_deg: f64,
+    /// The dual approach of the dual and mixture algorithms (`dual_approach: 1 | 2 | 3`); `None` takes the
+    /// algorithm's own (3 for `dual` and `mixture`, 2 for `dual2` and `mixture2`).
+    pub dual_approach: Option<mcl_filter::DualApproach>,
     /// nav2 `random_seed`: the seed of the filter's random stream when the command line gives none (nav2's −1,
     /// a seed from the clock, is taken as "not given": runs here are always reproducible).
     pub random_seed: Option<u64>,
@@ -269,6 +276,9 @@ impl Default for LocalizationParams {
             dual_beams: 60,
             dual_weighting: DualWeighting::default(),
             dual_share: DualShare::default(),
+            kld_bin_xy: 0.5,
+            kld_bin_theta_deg: 10.0,
+            dual_approach: None,
             random_seed: None,
             nav2_algorithm: false,
         }
@@ -510,6 +520,9 @@ pub const KNOWN_KEYS: &[&str] = &[
     "dual_weighting",
     "dual_log_c",
     "dual_share",
+    "kld_bin_xy",
+    "kld_bin_theta_deg",
+    "dual_approach",
     "random_seed",
     "do_beamskip",
 ];
@@ -889,6 +902,22 @@ impl LocalizationParams {
                     ])?)
                 }
                 "dual_log_c" => log_c = Some((f.number()?, line)),
+                "kld_bin_xy" => p.kld_bin_xy = f.number()?,
+                "kld_bin_theta_deg" => p.kld_bin_theta_deg = f.number()?,
+                "dual_approach" => {
+                    use mcl_filter::DualApproach as A;
+                    p.dual_approach = Some(match f.count() {
+                        Ok(1) => A::One,
+                        Ok(2) => A::Two,
+                        Ok(3) => A::Three,
+                        _ => {
+                            return Err(f.err(ParamsErrorKind::Range {
+                                value: f.node.shown(),
+                                expected: "1, 2 or 3 (the article's approaches, §4.2)".into(),
+                            }));
+                        }
+                    })
+                }
                 "dual_share" => {
                     p.dual_share = f.choice(&[("cap-floor", DualShare::CapFloor), ("joint", DualShare::Joint)])?
                 }
@@ -1236,6 +1265,9 @@ impl LocalizationParams {
             kld: self.kld_sampling(),
             dual_weighting: self.dual_weighting,
             dual_share: self.dual_share,
+            kld_bin_xy: self.kld_bin_xy,
+            kld_bin_theta_deg: self.kld_bin_theta_deg,
+            dual_approach: self.dual_approach,
             ..FilterParams::default()
         }
     }
@@ -1553,6 +1585,13 @@ mod tests {
         assert_eq!((f.dual_weighting, f.dual_share), (DualWeighting::Truncated, DualShare::Joint));
         assert!(matches!(err("dual_weighting: balance\ndual_log_c: 1\n").kind, ParamsErrorKind::Conflict(_)));
         assert!(matches!(err("dual_weighting: heavy\n").kind, ParamsErrorKind::Range { .. }));
+        let f = p("kld_bin_xy: 0.25\nkld_bin_theta_deg: 5\n").filter_params();
+        assert_eq!((f.kld_bin_xy, f.kld_bin_theta_deg), (0.25, 5.0));
+        let mixture1 = p("algorithm: mixture\ndual_approach: 1\n");
+        assert_eq!(mixture1.filter_params().validate().unwrap().dual_approach(), Some(mcl_filter::DualApproach::One));
+        assert!(matches!(err("dual_approach: 4\n").kind, ParamsErrorKind::Range { .. }));
+        // An approach for an algorithm without one is refused naming the key.
+        assert_eq!(err("algorithm: mcl\ndual_approach: 2\n").key.as_deref(), Some("algorithm"));
         assert_eq!(p("random_seed: 42\n").random_seed, Some(42));
         assert_eq!(p("random_seed: -1\n").random_seed, None);
         assert!(matches!(err("random_seed: 1.5\n").kind, ParamsErrorKind::Range { .. }));
