@@ -157,25 +157,25 @@ fn updates(c: &mut Criterion) {
     }
 }
 
+/// Resampling a set of `m` particles, for the sizes users run (10³) and large ones (10⁵), called from outside the
+/// thread pool as a program that resamples its own set would.
 fn resampling(c: &mut Criterion) {
-    let m = 100_000;
-    let mut rng = seeded(3);
-    let mut set = ParticleSet::with_len(m);
-    let mut weights = Vec::with_capacity(m);
-    for i in 0..m {
-        weights.push(-0.5 * ((i % 977) as f64 / 100.0).powi(2));
-    }
-    let mut counts = Vec::new();
     let mut group = c.benchmark_group("resample");
-    group.throughput(Throughput::Elements(m as u64));
-    for method in ResampleMethod::ALL {
-        group.bench_function(BenchmarkId::new(method.name(), m), |b| {
-            b.iter(|| {
-                set.log_weights_mut().copy_from_slice(&weights);
-                resample(&mut set, method, m, &mut rng, &mut counts).unwrap();
-                black_box(set.len())
-            })
-        });
+    for m in [1000usize, 100_000] {
+        let mut rng = seeded(3);
+        let mut set = ParticleSet::with_len(m);
+        let weights: Vec<f64> = (0..m).map(|i| -0.5 * ((i % 977) as f64 / 100.0).powi(2)).collect();
+        let mut counts = Vec::new();
+        group.throughput(Throughput::Elements(m as u64));
+        for method in ResampleMethod::ALL {
+            group.bench_function(BenchmarkId::new(method.name(), m), |b| {
+                b.iter(|| {
+                    set.log_weights_mut().copy_from_slice(&weights);
+                    resample(&mut set, method, m, &mut rng, &mut counts).unwrap();
+                    black_box(set.len())
+                })
+            });
+        }
     }
     group.finish();
 }
