@@ -271,7 +271,13 @@ impl ParticleSet {
         let n = self.len();
         if n > 0 {
             let lw = -(n as f64).ln();
-            self.log_w.par_chunks_mut(crate::rng::CHUNK).for_each(|c| c.fill(lw));
+            // Filling is bound by memory bandwidth; only a large set gains from the pool's workers, and a small
+            // one would pay more for handing them the work than the fill costs.
+            if crate::pipeline::sequential(n) {
+                self.log_w.fill(lw);
+            } else {
+                self.log_w.par_chunks_mut(crate::rng::CHUNK).for_each(|c| c.fill(lw));
+            }
         }
     }
 

@@ -10,11 +10,64 @@
 //! it cut the range into a few long runs: on a machine shared with other processes a worker that is descheduled
 //! then holds back at most one chunk, which the other workers cannot steal, instead of a quarter of the set. A task
 //! costs well under a microsecond, against tens of microseconds for a chunk of such a loop.
+//!
+//! The cheap loops (a few nanoseconds per weight: maxima, exponentials, normalisation) run on the calling thread
+//! when the set has at most [`SEQUENTIAL_SLOTS`] particles: handing them to the pool's workers would cost more than
+//! the loop. They go over the same chunks in the same order either way, so the results do not change.
 
 use crate::model::{MotionModel, Proposal, SensorModel};
 use crate::particles::{Poses, PosesMut};
 use crate::rng::{CHUNK, Rng, fill_chunk_streams};
 use rayon::prelude::*;
+
+/// Sets of at most this many particles run the cheap per-weight loops, and the resampling, on the calling thread.
+pub(crate) const SEQUENTIAL_SLOTS: usize = 4 * CHUNK;
+
+/// Whether a cheap loop over `n` items stays on the calling thread ([`SEQUENTIAL_SLOTS`]).
+#[inline]
+pub(crate) fn sequential(n: usize) -> bool {
+    n <= SEQUENTIAL_SLOTS
+}
+
+/// `f` of every chunk of [`CHUNK`] values, in chunk order, into `out`; in parallel for large inputs.
+pub(crate) fn map_chunks<T, F>(values: &[f64], f: F, out: &mut Vec<T>)
+where
+    T: Send,
+    F: Fn(&[f64]) -> T + Sync + Send,
+{
+    if sequential(values.len()) {
+        out.clear();
+        out.extend(values.chunks(CHUNK).map(f));
+    } else {
+        values.par_chunks(CHUNK).map(f).collect_into_vec(out);
+    }
+}
+
+/// [`map_chunks`] over mutable chunks.
+pub(crate) fn map_chunks_mut<T, F>(values: &mut [f64], f: F, out: &mut Vec<T>)
+where
+    T: Send,
+    F: Fn(&mut [f64]) -> T + Sync + Send,
+{
+    if sequential(values.len()) {
+        out.clear();
+        out.extend(values.chunks_mut(CHUNK).map(f));
+    } else {
+        values.par_chunks_mut(CHUNK).map(f).collect_into_vec(out);
+    }
+}
+
+/// `f` on every chunk of [`CHUNK`] values; in parallel for large inputs.
+pub(crate) fn for_chunks_mut<F>(values: &mut [f64], f: F)
+where
+    F: Fn(&mut [f64]) + Sync + Send,
+{
+    if sequential(values.len()) {
+        values.chunks_mut(CHUNK).for_each(f);
+    } else {
+        values.par_chunks_mut(CHUNK).for_each(f);
+    }
+}
 
 /// Reusable scratch of the parallel loops: the per-chunk random streams and per-chunk partial results. Its size is
 /// one entry per chunk of [`CHUNK`] particles (under 0.2 bytes per particle).
@@ -139,13 +192,11 @@ pub(crate) fn draw_from_with<P: Proposal + ?Sized>(proposal: &P, poses: PosesMut
 
 /// The largest value (NaN ignored), per chunk in parallel.
 fn max_par(values: &[f64], ws: &mut Workspace) -> f64 {
-    values
-        .par_chunks(CHUNK)
-        .map(|c| Partial {
-            max: c.iter().copied().filter(|v| !v.is_nan()).fold(f64::NEG_INFINITY, f64::max),
-            ..Default::default()
-        })
-        .collect_into_vec(&mut ws.partials);
+    let chunk_max = |c: &[f64]| Partial {
+        max: c.iter().copied().filter(|v| !v.is_nan()).fold(f64::NEG_INFINITY, f64::max),
+        ..Default::default()
+    };
+    map_chunks(values, chunk_max, &mut ws.partials);
     ws.partials.iter().map(|p| p.max).fold(f64::NEG_INFINITY, f64::max)
 }
 
@@ -165,20 +216,18 @@ pub fn summarize(log_w: &[f64], ws: &mut Workspace) -> Summary {
     if !max.is_finite() {
         return Summary { log_sum: max, ess: 0.0 };
     }
-    log_w
-        .par_chunks(CHUNK)
-        .map(|c| {
-            let (mut s1, mut s2) = (0.0, 0.0);
-            for &v in c {
-                if !v.is_nan() {
-                    let e = (v - max).exp();
-                    s1 += e;
-                    s2 += e * e;
-                }
+    let chunk_sums = |c: &[f64]| {
+        let (mut s1, mut s2) = (0.0, 0.0);
+        for &v in c {
+            if !v.is_nan() {
+                let e = (v - max).exp();
+                s1 += e;
+                s2 += e * e;
             }
-            Partial { sum: s1, sum2: s2, ..Default::default() }
-        })
-        .collect_into_vec(&mut ws.partials);
+        }
+        Partial { sum: s1, sum2: s2, ..Default::default() }
+    };
+    map_chunks(log_w, chunk_sums, &mut ws.partials);
     let (s1, s2) = ws.partials.iter().fold((0.0, 0.0), |(a, b), p| (a + p.sum, b + p.sum2));
     Summary { log_sum: max + s1.ln(), ess: s1 * s1 / s2 }
 }
@@ -210,10 +259,10 @@ pub fn normalize_with(log_w: &mut [f64], summary: Summary) -> Normalized {
     let log_sum = summary.log_sum;
     if !log_sum.is_finite() {
         let u = -(n.max(1) as f64).ln();
-        log_w.par_iter_mut().for_each(|w| *w = u);
+        for_chunks_mut(log_w, |c| c.fill(u));
         return Normalized { log_sum, ess: n as f64 };
     }
-    log_w.par_chunks_mut(CHUNK).for_each(|c| {
+    for_chunks_mut(log_w, |c| {
         for w in c.iter_mut() {
             *w = if w.is_nan() { f64::NEG_INFINITY } else { *w - log_sum };
         }
@@ -238,29 +287,27 @@ pub fn linearize(log_w: &mut [f64], ws: &mut Workspace) -> Linearized {
     let n = log_w.len();
     let max = max_par(log_w, ws);
     if !max.is_finite() {
-        log_w.par_iter_mut().for_each(|w| *w = 1.0);
+        for_chunks_mut(log_w, |c| c.fill(1.0));
         return Linearized { log_sum: max, ess: n as f64, log_scale: (n.max(1) as f64).ln() };
     }
-    log_w
-        .par_chunks_mut(CHUNK)
-        .map(|c| {
-            let (mut s1, mut s2) = (0.0, 0.0);
-            for v in c.iter_mut() {
-                let e = if v.is_nan() { 0.0 } else { (*v - max).exp() };
-                *v = e;
-                s1 += e;
-                s2 += e * e;
-            }
-            Partial { sum: s1, sum2: s2, ..Default::default() }
-        })
-        .collect_into_vec(&mut ws.partials);
+    let chunk_exp = |c: &mut [f64]| {
+        let (mut s1, mut s2) = (0.0, 0.0);
+        for v in c.iter_mut() {
+            let e = if v.is_nan() { 0.0 } else { (*v - max).exp() };
+            *v = e;
+            s1 += e;
+            s2 += e * e;
+        }
+        Partial { sum: s1, sum2: s2, ..Default::default() }
+    };
+    map_chunks_mut(log_w, chunk_exp, &mut ws.partials);
     let (s1, s2) = ws.partials.iter().fold((0.0, 0.0), |(a, b), p| (a + p.sum, b + p.sum2));
     Linearized { log_sum: max + s1.ln(), ess: s1 * s1 / s2, log_scale: s1.ln() }
 }
 
 /// Undoes [`linearize`]: `log_wᵢ = ln wᵢ − log_scale`, normalised log weights when `log_scale = ln Σ wᵢ`.
 pub fn delinearize(w: &mut [f64], log_scale: f64) {
-    w.par_chunks_mut(CHUNK).for_each(|c| c.iter_mut().for_each(|v| *v = v.ln() - log_scale));
+    for_chunks_mut(w, |c| c.iter_mut().for_each(|v| *v = v.ln() - log_scale));
 }
 
 /// Counts from [`reweight`].
@@ -330,11 +377,16 @@ pub fn reweight<S: SensorModel>(
 
 /// Sets the weight of every sample flagged in `dead` to −∞.
 pub fn kill_flagged(log_w: &mut [f64], dead: &[u32]) {
-    log_w.par_chunks_mut(CHUNK).zip(dead.par_chunks(CHUNK)).for_each(|(w, d)| {
+    let kill = |(w, d): (&mut [f64], &[u32])| {
         for (w, &d) in w.iter_mut().zip(d) {
             if d != 0 {
                 *w = f64::NEG_INFINITY;
             }
         }
-    });
+    };
+    if sequential(log_w.len()) {
+        log_w.chunks_mut(CHUNK).zip(dead.chunks(CHUNK)).for_each(kill);
+    } else {
+        log_w.par_chunks_mut(CHUNK).zip(dead.par_chunks(CHUNK)).for_each(kill);
+    }
 }

@@ -26,7 +26,8 @@
 //! particles drawn zero times (and new slots at the end if the set grows), chunk by chunk in parallel first. [`should_resample`] is the selective-resampling policy (resample only when
 //! the effective sample size falls below a fraction of the set size; Liu and Chen 1995, Doucet et al. 2000).
 
-use crate::particles::{ParticleSet, log_sum_exp};
+use crate::particles::ParticleSet;
+use crate::pipeline::sequential;
 use crate::rng::CHUNK;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, Exp1};
@@ -246,7 +247,14 @@ struct Leftover {
 /// lost to rounding at the top go to the last particle of positive weight, so `Σ cᵢ = n`.
 fn systematic_counts(weights: &[f64], n: usize, u: f64, counts: &mut [u32], scratch: &mut ResampleScratch) {
     let len = weights.len();
-    weights.par_chunks(CHUNK).map(|c| c.iter().map(|&v| clean(v)).sum::<f64>()).collect_into_vec(&mut scratch.sums);
+    let on_caller = sequential(len);
+    let chunk_sum = |c: &[f64]| c.iter().map(|&v| clean(v)).sum::<f64>();
+    if on_caller {
+        scratch.sums.clear();
+        scratch.sums.extend(weights.chunks(CHUNK).map(chunk_sum));
+    } else {
+        weights.par_chunks(CHUNK).map(chunk_sum).collect_into_vec(&mut scratch.sums);
+    }
     let mut total = 0.0;
     for s in scratch.sums.iter_mut() {
         let v = *s;
@@ -269,7 +277,7 @@ fn systematic_counts(weights: &[f64], n: usize, u: f64, counts: &mut [u32], scra
         }
     };
     let sums = &scratch.sums;
-    counts.par_chunks_mut(CHUNK).zip(weights.par_chunks(CHUNK)).enumerate().for_each(|(k, (c, w))| {
+    let fill = |(k, (c, w)): (usize, (&mut [u32], &[f64]))| {
         let start = if uniform { (k * CHUNK) as f64 } else { sums[k] };
         let mut prev = k_of(start);
         let mut s = 0.0;
@@ -279,7 +287,12 @@ fn systematic_counts(weights: &[f64], n: usize, u: f64, counts: &mut [u32], scra
             *ci = now - prev;
             prev = now;
         }
-    });
+    };
+    if on_caller {
+        counts.chunks_mut(CHUNK).zip(weights.chunks(CHUNK)).enumerate().for_each(fill);
+    } else {
+        counts.par_chunks_mut(CHUNK).zip(weights.par_chunks(CHUNK)).enumerate().for_each(fill);
+    }
     let drawn = k_of(if uniform { len as f64 } else { total }) as usize;
     if drawn < n {
         let last = if uniform { len - 1 } else { weights.iter().rposition(|&v| clean(v) > 0.0).unwrap_or(len - 1) };
@@ -436,19 +449,30 @@ pub fn resample_in_place_with(
     if counts.len() != n_old {
         return Err(ResampleError::LengthMismatch { counts: counts.len(), particles: n_old });
     }
-    let n_new: usize = counts.par_iter().map(|&c| c as usize).sum();
+    // A small set is resampled on the calling thread: the work (a few nanoseconds per slot) is then below what
+    // handing it to the pool's workers costs. The result is the same either way: the chunks are the same.
+    let on_caller = sequential(n_old);
+    let n_new: usize =
+        if on_caller { counts.iter().map(|&c| c as usize).sum() } else { counts.par_iter().map(|&c| c as usize).sum() };
     if n_new > n_old {
         set.resize(n_new);
     }
     {
         let (x, y, th, _) = set.arrays_mut();
-        x[..n_old]
-            .par_chunks_mut(CHUNK)
-            .zip(y[..n_old].par_chunks_mut(CHUNK))
-            .zip(th[..n_old].par_chunks_mut(CHUNK))
-            .zip(counts.par_chunks_mut(CHUNK))
-            .map(|(((x, y), th), c)| fill_local(x, y, th, c))
-            .collect_into_vec(&mut scratch.left);
+        let (x, y, th) = (&mut x[..n_old], &mut y[..n_old], &mut th[..n_old]);
+        if on_caller {
+            scratch.left.clear();
+            let chunks = x.chunks_mut(CHUNK).zip(y.chunks_mut(CHUNK)).zip(th.chunks_mut(CHUNK));
+            let filled = chunks.zip(counts.chunks_mut(CHUNK)).map(|(((x, y), th), c)| fill_local(x, y, th, c));
+            scratch.left.extend(filled);
+        } else {
+            x.par_chunks_mut(CHUNK)
+                .zip(y.par_chunks_mut(CHUNK))
+                .zip(th.par_chunks_mut(CHUNK))
+                .zip(counts.par_chunks_mut(CHUNK))
+                .map(|(((x, y), th), c)| fill_local(x, y, th, c))
+                .collect_into_vec(&mut scratch.left);
+        }
     }
     let left = &mut scratch.left;
     // A filled hole is marked with count 1, so it is never a hole again nor a source of extra copies.
@@ -541,9 +565,10 @@ fn next_hole(counts: &[u32], left: &mut [Leftover], chunk: &mut usize, pos: &mut
     None
 }
 
-/// Resamples a set in place to `n` particles by `method`: its log weights are normalised and turned into linear
-/// weights, copy counts drawn into `counts` (scratch, resized to the set's length) and applied by
-/// [`resample_in_place`]. Afterwards the weights are uniform.
+/// Resamples a set in place to `n` particles by `method`: its log weights are turned into linear weights
+/// `exp(log_wᵢ − max)` (one exponential each; the counts normalise them, and NaN weights count as 0), copy counts
+/// drawn into `counts` (scratch, resized to the set's length) and applied by [`resample_in_place`]. Afterwards the
+/// weights are uniform. If no weight is finite every particle weighs the same.
 pub fn resample<R: Rng + Clone>(
     set: &mut ParticleSet,
     method: ResampleMethod,
@@ -551,9 +576,9 @@ pub fn resample<R: Rng + Clone>(
     rng: &mut R,
     counts: &mut Vec<u32>,
 ) -> Result<(), ResampleError> {
-    let lse = log_sum_exp(set.log_weights());
+    let max = set.log_weights().iter().copied().filter(|v| !v.is_nan()).fold(f64::NEG_INFINITY, f64::max);
     for w in set.log_weights_mut() {
-        *w = if lse.is_finite() { (*w - lse).exp() } else { 1.0 };
+        *w = if max.is_finite() { (*w - max).exp() } else { 1.0 };
     }
     method.counts(set.log_weights(), n, rng, counts);
     resample_in_place(set, counts)
@@ -637,7 +662,13 @@ mod tests {
 
     #[test]
     fn chunked_systematic_counts_do_not_depend_on_the_thread_count() {
-        let w = many_weights(7 * CHUNK + 5);
+        for len in [3 * CHUNK + 5, 7 * CHUNK + 5] {
+            systematic_counts_agree_across_thread_counts(len);
+        }
+    }
+
+    fn systematic_counts_agree_across_thread_counts(len: usize) {
+        let w = many_weights(len);
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             let mut counts = Vec::new();
@@ -650,7 +681,13 @@ mod tests {
 
     #[test]
     fn in_place_over_many_chunks_keeps_the_multiset() {
-        let len = 4 * CHUNK + 33;
+        // Sets on both sides of the size below which the calling thread does the work alone.
+        for len in [crate::pipeline::SEQUENTIAL_SLOTS - 33, crate::pipeline::SEQUENTIAL_SLOTS + 33] {
+            in_place_keeps_the_multiset(len);
+        }
+    }
+
+    fn in_place_keeps_the_multiset(len: usize) {
         let w = many_weights(len);
         for n_new in [len, len - 300, len / 3, len + 2 * CHUNK + 9] {
             let poses: Vec<Pose2> = (0..len).map(|i| Pose2::new(i as f64, -(i as f64), 0.0)).collect();
