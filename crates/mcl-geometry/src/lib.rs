@@ -8,6 +8,8 @@
 //! - [`raycast`]: exact Amanatides–Woo cell traversal: [`OccupancyGrid::cast_ray`], the precomputed [`BlockMask`]
 //!   for hot loops and [`RayFan`] for fixed beam sets; the expected range g(x, α) of the beam model (article §2.2).
 //! - [`range_table`]: [`RangeTable`], the ranges of every free cell and heading bin cast once (article §6.4).
+//! - [`compressed_table`]: [`CompressedRangeTable`], the same look-ups stored as the walls met along parallel lanes
+//!   (a compressed directional distance table), for maps where the full table does not fit in memory.
 //! - [`edt`]: [`distance_transform`], exact and linear-time (Felzenszwalb & Huttenlocher 2012), for the likelihood
 //!   field model (Probabilistic Robotics §6.4).
 //! - `vector` (cargo feature `vector`, off by default): `VectorWorld` of segments and solid polygons, ray cast
@@ -46,6 +48,7 @@
 //! assert!((dist[(10, 10)] - 2.9).abs() < 1e-6);
 //! ```
 
+pub mod compressed_table;
 pub mod edt;
 pub mod fastmath;
 pub mod files;
@@ -59,6 +62,7 @@ pub mod shown;
 #[cfg(feature = "vector")]
 pub mod vector;
 
+pub use compressed_table::CompressedRangeTable;
 pub use edt::{DistanceTransformConfig, distance_transform, distance_transform_with};
 pub use fingerprint::Fnv1a64;
 pub use grid::{Grid, GridError, GridGeometry, Occupancy, OccupancyGrid};

@@ -182,7 +182,9 @@ pub struct LocalizationParams {
     pub laser_min_range: Option<f64>,
     /// nav2 `max_beams`: evenly spaced beams used per scan. Default 60.
     pub max_beams: usize,
-    /// Ray casting of the beam model: `online` or `range_table`. Default on line.
+    /// Ray casting of the beam model: `online`, `range_table` (every free cell and 1° bin, 2 bytes each) or
+    /// `compressed_table` (the walls met along lanes of each 1° bin, a tenth of that on a building map). Default on
+    /// line.
     pub beam_raycast: RaycastBackend,
     /// The laser's pose in the robot frame `[x, y, yaw]`; `None` takes it from the log (nav2 reads it from tf).
     pub laser_pose: Option<Pose2>,
@@ -838,6 +840,7 @@ impl LocalizationParams {
                     p.beam_raycast = f.choice(&[
                         ("online", RaycastBackend::Online),
                         ("range_table", RaycastBackend::RangeTable { angle_bins: 360 }),
+                        ("compressed_table", RaycastBackend::CompressedTable { angle_bins: 360 }),
                     ])?
                 }
                 "laser_pose" => p.laser_pose = Some(f.pose()?),

@@ -2,7 +2,8 @@
 //!
 //! - `beam_office/…` and `beam_csail/…`: the beam model with 60 beams over m = 1000 poses, expected ranges cast on
 //!   line or read from a 360-bin range table (the article's 16.9× speed-up, §6.4), in the built-in office with a
-//!   simulated scan and in the CSAIL map with a real scan; `*_ranges_only` and `densities_only` split the cost;
+//!   simulated scan and in the CSAIL map with a real scan, and from a 360-bin compressed table (`compressed`);
+//!   `*_ranges_only` and `densities_only` split the cost;
 //! - `likelihood_field/{60,360}/{tracking,global}/{1000,100000}`: the likelihood field on the CSAIL map with a real
 //!   CSAIL scan, poses clustered around the scan's corrected pose (tracking) or spread over the free space
 //!   (global);
@@ -16,7 +17,7 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use mcl_filter::{GaussianProposal, Poses, Proposal, SensorModel, seeded};
 use mcl_geometry::{OccupancyGrid, Pose2, RangeTable, RangeTableConfig};
 use mcl_logs::{CarmenConfig, read_carmen_file, read_join_file};
-use mcl_sensors::{BeamModelParams, FreeSpaceUniform, LikelihoodFieldParams, RangeScan, ScanGeometry};
+use mcl_sensors::{BeamModelParams, FreeSpaceUniform, LikelihoodFieldParams, RangeScan, RaycastBackend, ScanGeometry};
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -71,13 +72,22 @@ fn beam_on(c: &mut Criterion, group_name: &str, map: &OccupancyGrid, scan: &Rang
         rayon::current_num_threads()
     );
     let tabled = params.validate_with_table(map, table).unwrap();
+    let t0 = std::time::Instant::now();
+    let compressed = BeamModelParams { backend: RaycastBackend::CompressedTable { angle_bins: 360 }, ..params }
+        .validate(map)
+        .unwrap();
+    eprintln!(
+        "{group_name}: compressed table of {} MB built in {:.1} s",
+        compressed.compressed_table().map_or(0, |t| t.memory_bytes() >> 20),
+        t0.elapsed().as_secs_f64()
+    );
     let m = 1000;
     // The machine is shared: besides criterion's figures, measure the ratio with the two back-ends interleaved,
     // taking the fastest of 21 alternating runs of each (the run least disturbed by other processes).
     for (name, poses) in [("tracking", tracking(truth, m, 2)), ("global", global(map, m, 3))] {
-        let (po, pt) = (online.prepare(scan), tabled.prepare(scan));
+        let (po, pt, pc) = (online.prepare(scan), tabled.prepare(scan), compressed.prepare(scan));
         let mut out = vec![0.0; m];
-        let (mut best_online, mut best_table) = (f64::INFINITY, f64::INFINITY);
+        let (mut best_online, mut best_table, mut best_compressed) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
         for _ in 0..21 {
             let t = std::time::Instant::now();
             online.log_likelihoods(black_box(&po), poses.poses(), &mut out);
@@ -85,15 +95,43 @@ fn beam_on(c: &mut Criterion, group_name: &str, map: &OccupancyGrid, scan: &Rang
             let t = std::time::Instant::now();
             tabled.log_likelihoods(black_box(&pt), poses.poses(), &mut out);
             best_table = best_table.min(t.elapsed().as_secs_f64());
+            let t = std::time::Instant::now();
+            compressed.log_likelihoods(black_box(&pc), poses.poses(), &mut out);
+            best_compressed = best_compressed.min(t.elapsed().as_secs_f64());
         }
         let per_beam = |t: f64| 1e9 * t / (m * po.len()) as f64;
         eprintln!(
-            "{group_name}/{name}: on line {:.1} ns, range table {:.1} ns per beam per particle; ratio {:.1}× \
-             (fastest of 21 interleaved runs, {} beams, m = {m})",
+            "{group_name}/{name}: on line {:.1} ns, range table {:.1} ns, compressed table {:.1} ns per beam per \
+             particle; on line / table {:.1}×, compressed / table {:.2}× (fastest of 21 interleaved runs, {} beams, \
+             m = {m})",
             per_beam(best_online),
             per_beam(best_table),
+            per_beam(best_compressed),
             best_online / best_table,
+            best_compressed / best_table,
             po.len()
+        );
+        // The look-ups alone (expected ranges, no densities), interleaved the same way.
+        let mut g = vec![0.0; pt.len()];
+        let (mut lookup_table, mut lookup_compressed) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..21 {
+            let t = std::time::Instant::now();
+            for p in poses.poses().iter() {
+                tabled.expected_ranges(black_box(&pt), &p, &mut g);
+            }
+            lookup_table = lookup_table.min(t.elapsed().as_secs_f64());
+            let t = std::time::Instant::now();
+            for p in poses.poses().iter() {
+                compressed.expected_ranges(black_box(&pc), &p, &mut g);
+            }
+            lookup_compressed = lookup_compressed.min(t.elapsed().as_secs_f64());
+        }
+        eprintln!(
+            "{group_name}/{name}: look-ups alone, range table {:.1} ns, compressed table {:.1} ns per beam per \
+             particle: {:.2}×",
+            per_beam(lookup_table),
+            per_beam(lookup_compressed),
+            lookup_compressed / lookup_table
         );
     }
     let mut group = c.benchmark_group(group_name);
@@ -104,13 +142,19 @@ fn beam_on(c: &mut Criterion, group_name: &str, map: &OccupancyGrid, scan: &Rang
         group.bench_function(BenchmarkId::new("online", name), |b| {
             b.iter(|| online.log_likelihoods(black_box(&prepared), poses.poses(), &mut out))
         });
+        let prepared_compressed = compressed.prepare(scan);
+        group.bench_function(BenchmarkId::new("compressed", name), |b| {
+            b.iter(|| compressed.log_likelihoods(black_box(&prepared_compressed), poses.poses(), &mut out))
+        });
         let prepared = tabled.prepare(scan);
         group.bench_function(BenchmarkId::new("table", name), |b| {
             b.iter(|| tabled.log_likelihoods(black_box(&prepared), poses.poses(), &mut out))
         });
         // Where the time goes: the expected ranges alone (cast or looked up), and the densities alone.
         let mut g = vec![0.0; prepared.len()];
-        for (label, model) in [("online_ranges_only", &online), ("table_ranges_only", &tabled)] {
+        for (label, model) in
+            [("online_ranges_only", &online), ("table_ranges_only", &tabled), ("compressed_ranges_only", &compressed)]
+        {
             group.bench_function(BenchmarkId::new(label, name), |b| {
                 b.iter(|| {
                     for p in poses.poses().iter() {

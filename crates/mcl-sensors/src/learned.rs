@@ -481,6 +481,10 @@ pub fn beam_model_fingerprint(params: &crate::BeamModelParams, geometry: &crate:
             h.write_u64(1);
             h.write_u64(angle_bins as u64);
         }
+        crate::RaycastBackend::CompressedTable { angle_bins } => {
+            h.write_u64(2);
+            h.write_u64(angle_bins as u64);
+        }
     }
     h.write(&[u8::from(params.raycast.unknown_blocks), u8::from(params.raycast.outside_blocks)]);
     for v in [geometry.angle_min, geometry.angle_increment] {

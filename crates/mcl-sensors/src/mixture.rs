@@ -86,6 +86,9 @@ pub enum SensorParamsError {
     /// The map has no free cell (nothing to localise in).
     #[error("sensor parameters: the map has no free cell")]
     NoFreeSpace,
+    /// A choice this model does not support.
+    #[error("sensor parameters: {0}")]
+    Unsupported(&'static str),
 }
 
 /// Checks `lo ≤ value` (finite), naming the field.

@@ -111,6 +111,11 @@ impl SonarParams {
         if let RaycastBackend::RangeTable { angle_bins: 0 } = self.backend {
             return Err(SensorParamsError::ZeroCount { field: "backend.angle_bins" });
         }
+        if let RaycastBackend::CompressedTable { .. } = self.backend {
+            return Err(SensorParamsError::Unsupported(
+                "the sonar's cones read the full range table or cast on line, not the compressed table",
+            ));
+        }
         if map.free_count() == 0 {
             return Err(SensorParamsError::NoFreeSpace);
         }
@@ -121,7 +126,7 @@ impl SonarParams {
     pub fn validate(&self, map: &OccupancyGrid) -> Result<SonarModel, SensorParamsError> {
         let mixture = self.check(map)?;
         let table = match self.backend {
-            RaycastBackend::Online => None,
+            RaycastBackend::Online | RaycastBackend::CompressedTable { .. } => None,
             RaycastBackend::RangeTable { angle_bins } => Some(Arc::new(RangeTable::build(
                 map,
                 &RangeTableConfig { angle_bins, max_range: self.sonar_max_range, raycast: self.raycast },

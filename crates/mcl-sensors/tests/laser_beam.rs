@@ -326,6 +326,77 @@ fn range_table_keeps_the_ordering_of_poses() {
     assert!((wins_table as f64 - wins_online as f64).abs() <= 0.01 * total as f64);
 }
 
+/// The compressed table against on-line casting at the poses themselves (it keeps the position, so it is closer
+/// than the full table's cell snapping along the beam), the same pose ordering, and its block evaluation against
+/// the `f64` reference.
+#[test]
+fn compressed_table_agrees_with_online_casting_and_keeps_the_ordering_of_poses() {
+    let map = small_map();
+    let bins = 360;
+    let online = BeamModelParams::default().validate(&map).unwrap();
+    let params =
+        BeamModelParams { backend: RaycastBackend::CompressedTable { angle_bins: bins }, ..Default::default() };
+    let compressed = params.validate(&map).unwrap();
+    let table = compressed.compressed_table().unwrap().clone();
+    assert!(compressed.range_table().is_none());
+    let mut rng = rng(43);
+    let geometry = ScanGeometry::front_180(181);
+    let (mut close, mut beams) = (0usize, 0usize);
+    let (mut agree, mut wins_online, mut wins_compressed, mut pairs) = (0, 0, 0, 0);
+    for truth in free_poses(&map, 150, 44) {
+        let scan = online.simulate(&truth, &geometry, &mut rng);
+        let (po, pc) = (online.prepare(&scan), compressed.prepare(&scan));
+        let (mut gc, mut go) = (vec![0.0; pc.len()], vec![0.0; po.len()]);
+        compressed.expected_ranges(&pc, &truth, &mut gc);
+        online.expected_ranges(&po, &truth, &mut go);
+        for (&a, &b) in gc.iter().zip(&go) {
+            let tolerance = map.resolution() + b * std::f64::consts::PI / bins as f64;
+            close += usize::from((a - b).abs() <= tolerance);
+            beams += 1;
+        }
+        let (exact, fast) = (compressed.log_likelihood_exact(&pc, &truth), compressed.log_likelihood(&pc, &truth));
+        assert!((exact - fast).abs() <= 1e-4 * exact.abs().max(1.0), "{fast} against the exact {exact}");
+        let (to, tc) = (online.log_likelihood(&po, &truth), fast);
+        for p in perturbations(&truth, 0.2, 5f64.to_radians()) {
+            let wo = to > online.log_likelihood(&po, &p);
+            let wc = tc > compressed.log_likelihood(&pc, &p);
+            wins_online += usize::from(wo);
+            wins_compressed += usize::from(wc);
+            agree += usize::from(wo == wc);
+            pairs += 1;
+        }
+    }
+    let rate = close as f64 / beams as f64;
+    println!(
+        "compressed table ({} intervals, {} kB): within a cell plus half a bin of the on-line cast for {:.2}% of \
+         beams; of {pairs} pose pairs the true pose higher on line {:.2}%, compressed {:.2}%, same ordering {:.2}%",
+        table.n_intervals(),
+        table.memory_bytes() / 1000,
+        100.0 * rate,
+        100.0 * wins_online as f64 / pairs as f64,
+        100.0 * wins_compressed as f64 / pairs as f64,
+        100.0 * agree as f64 / pairs as f64
+    );
+    assert!(rate >= 0.9, "{rate}");
+    assert!(agree as f64 >= 0.98 * pairs as f64);
+    assert!((wins_compressed as f64 - wins_online as f64).abs() <= 0.01 * pairs as f64);
+    // A sensor outside the free space sees range 0 everywhere, as with the full table.
+    let wall = free_poses(&map, 1, 45)[0];
+    let mut inside = wall;
+    while map.is_free_at(inside.position()) {
+        inside.x += map.resolution();
+    }
+    let pc = compressed.prepare(&online.simulate(&wall, &geometry, &mut rng));
+    let mut g = vec![1.0; pc.len()];
+    compressed.expected_ranges(&pc, &inside, &mut g);
+    assert!(g.iter().all(|&r| r == 0.0));
+    // The sonar refuses the compressed table, naming it.
+    let sonar =
+        mcl_sensors::SonarParams { backend: RaycastBackend::CompressedTable { angle_bins: 36 }, ..Default::default() };
+    let err = sonar.validate(&map).unwrap_err().to_string();
+    assert!(err.contains("compressed table"), "{err}");
+}
+
 #[test]
 fn table_mismatches_are_errors() {
     let map = small_map();

@@ -111,6 +111,44 @@ fn csail_tracking_from_the_first_reference_pose_is_accurate_and_deterministic() 
     assert!((tum_rmse - rmse).abs() < 1e-3, "TUM {tum_rmse} against {rmse}");
 }
 
+/// The beam model on the CSAIL map with the compressed range table (`beam_raycast: compressed_table`; the full
+/// table would take 257 MB there): tracking stays as accurate as with the likelihood field.
+#[test]
+fn csail_tracking_with_the_beam_model_on_a_compressed_table() {
+    let dir = temp_dir("compressed");
+    let params = dir.join("beam.yaml");
+    std::fs::write(
+        &params,
+        "laser_model_type: beam\nz_hit: 0.8\nz_short: 0.1\nz_max: 0.05\nz_rand: 0.05\nbeam_raycast: compressed_table\n",
+    )
+    .unwrap();
+    let traj = dir.join("beam.traj").display().to_string();
+    let join = fx("logs/mit-csail-406scans-raw-vs-corrected.txt");
+    let align = format!("map-alignment:{}:csail", fx("logs/ALIGNMENT_derived.txt"));
+    ok(&[
+        "localize",
+        "--log",
+        &fx("logs/mit-csail-head200.clf"),
+        "--map",
+        &fx("maps/csail.yaml"),
+        "--params",
+        &params.display().to_string(),
+        "--init",
+        &format!("first-reference:{join}"),
+        "--reference-frame",
+        &align,
+        "--out",
+        &traj,
+        "--seed",
+        "7",
+        "--quiet",
+    ]);
+    let eval = ok(&["evaluate", "--estimate", &traj, "--reference", &join, "--align", &align]);
+    let table = String::from_utf8_lossy(&eval.stdout).into_owned();
+    assert!(table_value(&table, "ATE position RMSE") < 0.3, "{table}");
+    assert!(table_value(&table, "time within 0.25 m") > 80.0, "{table}");
+}
+
 #[test]
 fn a_map_built_from_corrected_scans_serves_the_raw_scans() {
     let dir = temp_dir("intel");

@@ -16,7 +16,10 @@
 //!   one traversal per beam;
 //! - **range table**: a [`RangeTable`] read at the cell containing the sensor and the heading bin nearest each beam
 //!   (the article's precomputed distances, 16.9× faster in its §6.4). A sensor outside the free space then sees
-//!   range 0 in every direction, as the on-line cast from inside an obstacle does.
+//!   range 0 in every direction, as the on-line cast from inside an obstacle does;
+//! - **compressed table**: a [`CompressedRangeTable`] (the walls met along parallel lanes of each heading bin):
+//!   the beam snaps to its nearest bin, the sensor keeps its position up to half a cell across the beam, and the
+//!   table takes a fraction of the full table's memory on a building map, at the cost of a binary search per beam.
 //!
 //! The expected ranges of a block of beams are cast or looked up first, then their densities are evaluated
 //! together by [`Mixture::log_density_block`] (`f32`, vectorised, about 1e-6 per beam from the `f64` reference
@@ -31,7 +34,9 @@ use super::{RaycastBackend, ScanGeometry, no_return_limit, select_beams, usable_
 use crate::mixture::{BLOCK, BeamTerm, BeamTerms32, Mixture, MixtureParams, SensorParamsError};
 use crate::scan::RangeScan;
 use mcl_filter::{Poses, SensorModel};
-use mcl_geometry::{BlockMask, OccupancyGrid, Point2, Pose2, RangeTable, RangeTableConfig, RayCastConfig};
+use mcl_geometry::{
+    BlockMask, CompressedRangeTable, OccupancyGrid, Point2, Pose2, RangeTable, RangeTableConfig, RayCastConfig,
+};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
@@ -97,7 +102,9 @@ impl BeamModelParams {
         if self.max_beams == 0 {
             return Err(SensorParamsError::ZeroCount { field: "max_beams" });
         }
-        if let RaycastBackend::RangeTable { angle_bins: 0 } = self.backend {
+        if let RaycastBackend::RangeTable { angle_bins: 0 } | RaycastBackend::CompressedTable { angle_bins: 0 } =
+            self.backend
+        {
             return Err(SensorParamsError::ZeroCount { field: "backend.angle_bins" });
         }
         if map.free_count() == 0 {
@@ -111,14 +118,25 @@ impl BeamModelParams {
     /// building; build it once and share it with [`BeamModelParams::validate_with_table`]).
     pub fn validate(&self, map: &OccupancyGrid) -> Result<BeamModel, SensorParamsError> {
         let mixture = self.check(map)?;
-        let table = match self.backend {
-            RaycastBackend::Online => None,
-            RaycastBackend::RangeTable { angle_bins } => Some(Arc::new(RangeTable::build(
-                map,
-                &RangeTableConfig { angle_bins, max_range: self.laser_max_range, raycast: self.raycast },
-            )?)),
-        };
-        Ok(BeamModel::new(*self, mixture, map, table))
+        let (mut table, mut compressed) = (None, None);
+        match self.backend {
+            RaycastBackend::Online => {}
+            RaycastBackend::RangeTable { angle_bins } => {
+                table = Some(Arc::new(RangeTable::build(
+                    map,
+                    &RangeTableConfig { angle_bins, max_range: self.laser_max_range, raycast: self.raycast },
+                )?))
+            }
+            RaycastBackend::CompressedTable { angle_bins } => {
+                compressed = Some(Arc::new(CompressedRangeTable::build(
+                    map,
+                    &RangeTableConfig { angle_bins, max_range: self.laser_max_range, raycast: self.raycast },
+                )?))
+            }
+        }
+        let mut model = BeamModel::new(*self, mixture, map, table);
+        model.compressed = compressed;
+        Ok(model)
     }
 
     /// Like [`BeamModelParams::validate`] with the range-table back-end, reusing a table built before (for the same
@@ -161,6 +179,8 @@ pub struct BeamModel {
     mixture: Mixture,
     mask: Arc<BlockMask>,
     table: Option<Arc<RangeTable>>,
+    /// The compressed table of the compressed back-end.
+    compressed: Option<Arc<CompressedRangeTable>>,
     /// With the table back-end, [`Mixture::expected_range_factors`] of every table code.
     code_factors: Option<Arc<[[f32; 2]]>>,
     /// cos and sin of the map's yaw, to rotate robot-frame directions into the grid frame.
@@ -227,7 +247,16 @@ impl BeamModel {
         let (yaw_sin, yaw_cos) = map.geometry().origin().theta.sin_cos();
         let code_factors =
             table.as_ref().map(|t| (0..=u16::MAX).map(|c| mixture.expected_range_factors(t.decode(c))).collect());
-        Self { params, mixture, mask: Arc::new(map.block_mask(&params.raycast)), table, code_factors, yaw_cos, yaw_sin }
+        Self {
+            params,
+            mixture,
+            mask: Arc::new(map.block_mask(&params.raycast)),
+            table,
+            compressed: None,
+            code_factors,
+            yaw_cos,
+            yaw_sin,
+        }
     }
 
     /// The parameters.
@@ -248,6 +277,11 @@ impl BeamModel {
     /// The range table of the table back-end.
     pub fn range_table(&self) -> Option<&Arc<RangeTable>> {
         self.table.as_ref()
+    }
+
+    /// The compressed table of the compressed back-end.
+    pub fn compressed_table(&self) -> Option<&Arc<CompressedRangeTable>> {
+        self.compressed.as_ref()
     }
 
     /// The ray-casting mask (used on line, and by the simulator whatever the back-end).
@@ -286,6 +320,15 @@ impl BeamModel {
         let sensor =
             Point2::new(pose.x + c * prep.sensor.x - s * prep.sensor.y, pose.y + s * prep.sensor.x + c * prep.sensor.y);
         let max_range = self.params.laser_max_range;
+        if let Some(ct) = &self.compressed {
+            if ct.is_free_at(sensor) {
+                let g = ct.geometry().world_to_grid(sensor);
+                for (i, &h) in prep.heading.iter().enumerate() {
+                    f(i, ct.range_grid(g, ct.bin_of(pose.theta + h)));
+                }
+            }
+            return;
+        }
         match &self.table {
             None => {
                 let g0 = self.mask.geometry().world_to_grid(sensor);
@@ -388,6 +431,48 @@ impl BeamModel {
             pose.y + s * prepared.sensor.x + c * prepared.sensor.y,
         );
         let g0 = self.mask.geometry().world_to_grid(sensor);
+        if let Some(ct) = &self.compressed {
+            if !ct.is_free_at(sensor) {
+                return prepared.blocked_log_likelihood;
+            }
+            // The nearest bins as on the full table's path.
+            let bins = ct.angle_bins();
+            let nb = bins as f64;
+            let base = pose.theta * nb / TAU + 0.5 + 2.0 * nb;
+            let fast_bins = pose.theta.abs() <= TAU;
+            while start < n {
+                let end = (start + BLOCK).min(n);
+                let (gb, db) = (&mut g[..end - start], &mut d[..end - start]);
+                let beams = prepared.heading_bins[start..end].iter().zip(&prepared.heading[start..end]);
+                for ((gk, dk), ((&hb, &h), t)) in
+                    gb.iter_mut().zip(db.iter_mut()).zip(beams.zip(&prepared.terms[start..end]))
+                {
+                    let b = if fast_bins {
+                        let mut b = (base + hb) as i64 as usize;
+                        for _ in 0..3 {
+                            if b >= bins {
+                                b -= bins;
+                            }
+                        }
+                        b
+                    } else {
+                        ct.bin_of(pose.theta + h)
+                    };
+                    let r = ct.range_grid(g0, b);
+                    *gk = r as f32;
+                    *dk = (t.z - r) as f32;
+                }
+                sum += self.mixture.log_density_block(
+                    &t32.z[start..end],
+                    &t32.constant[start..end],
+                    &t32.short_numerator[start..end],
+                    gb,
+                    db,
+                );
+                start = end;
+            }
+            return sum;
+        }
         while start < n {
             let end = (start + BLOCK).min(n);
             let (gb, db) = (&mut g[..end - start], &mut d[..end - start]);
@@ -489,7 +574,12 @@ impl SensorModel for BeamModel {
             p.heading.push(heading);
             // Wrapped into (−π, π] (bins are periodic), so the bin arithmetic of the table path stays in range.
             let wrapped = mcl_geometry::wrap_angle(heading);
-            p.heading_bins.push(self.table.as_ref().map_or(0.0, |t| wrapped * t.angle_bins() as f64 / TAU));
+            let bins = match (&self.table, &self.compressed) {
+                (Some(t), _) => t.angle_bins(),
+                (None, Some(t)) => t.angle_bins(),
+                (None, None) => 0,
+            };
+            p.heading_bins.push(wrapped * bins as f64 / TAU);
             p.blocked_log_likelihood += term.log_density(&self.mixture, 0.0);
             p.terms32.push(&term);
             p.terms.push(term);

@@ -83,6 +83,13 @@ pub enum RaycastBackend {
         /// Heading bins over 2π (360 gives 1° bins).
         angle_bins: usize,
     },
+    /// A [`mcl_geometry::CompressedRangeTable`] with `angle_bins` heading bins: each beam snaps to the nearest bin,
+    /// the pose keeps its position (it moves at most half a cell across the beam, onto its lane's centre line).
+    /// A fraction of the full table's memory on building maps, for the laser beam model (the sonar refuses it).
+    CompressedTable {
+        /// Heading bins over 2π (360 gives 1° bins).
+        angle_bins: usize,
+    },
 }
 
 /// The geometry of a simulated scan: `n_beams` beams at `angle_min + i · angle_increment` in the sensor frame,
