@@ -375,21 +375,11 @@ fn count_below(codes: &[u16], t: u16) -> usize {
     count_sorted(codes, |c| c < t)
 }
 
-/// The length of the prefix of `codes` where `pred` holds (`pred` true then false along the slice): halving
-/// steps down to a window of at most 16 codes, then a branch-free count of the window (vectorised). Lanes hold a
-/// few to a few hundred intervals; the count avoids the mispredicted branches of a search to the end.
+/// The length of the prefix of the sorted `codes` where `pred` holds: the standard library's binary search, which
+/// measured faster than a branch-free count over the lane or a halving search ending in a short count.
 #[inline(always)]
 fn count_sorted(codes: &[u16], pred: impl Fn(u16) -> bool) -> usize {
-    // Invariant: pred holds for every code before `base` and fails for every code from `base + size` on.
-    let (mut base, mut size) = (0usize, codes.len());
-    while size > 16 {
-        let half = size / 2;
-        if codes.get(base + half - 1).is_some_and(|&c| pred(c)) {
-            base += half;
-        }
-        size -= half;
-    }
-    base + codes.get(base..base + size).map_or(0, |w| w.iter().map(|&c| u32::from(pred(c))).sum::<u32>() as usize)
+    codes.partition_point(|&c| pred(c))
 }
 
 /// The blocking cells of the grid with at least one of their eight neighbours not blocking (the outside of the
