@@ -35,7 +35,7 @@
 use crate::fingerprint::Fnv1a64;
 use crate::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use crate::pose::Point2;
-use crate::range_table::{RangeTableConfig, RangeTableError};
+use crate::range_table::{RangeTableConfig, RangeTableError, bin_center, nearest_bin};
 use crate::raycast::BlockMask;
 use rayon::prelude::*;
 use std::f64::consts::TAU;
@@ -144,8 +144,7 @@ impl CompressedRangeTable {
         let lanes_of: Vec<(LaneSet, Vec<u32>, Vec<u16>)> = set_bins
             .par_iter()
             .map(|&b| {
-                let (dy, dx) =
-                    geometry.world_to_grid_angle(crate::pose::wrap_angle(b as f64 / bins_per_radian)).sin_cos();
+                let (dy, dx) = geometry.world_to_grid_angle(bin_center(b, bins_per_radian)).sin_cos();
                 let (mut s_min, mut s_max, mut a_min) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY);
                 for (x, y) in corners {
                     let s = y * dx - x * dy;
@@ -241,30 +240,13 @@ impl CompressedRangeTable {
     /// The bin nearest to a world heading, as [`crate::RangeTable::bin_of`] (a non-finite heading maps to bin 0).
     #[inline]
     pub fn bin_of(&self, angle: f64) -> usize {
-        let n = self.config.angle_bins;
-        let nf = n as f64;
-        let y = angle * self.bins_per_radian + 0.5 + nf;
-        if y >= 0.0 && y < 3.0 * nf {
-            let mut b = y as usize;
-            if b >= n {
-                b -= n;
-            }
-            if b >= n {
-                b -= n;
-            }
-            return b;
-        }
-        if !y.is_finite() {
-            return 0;
-        }
-        let b = (y.floor() % nf + nf) % nf;
-        (b as usize).min(n - 1)
+        nearest_bin(angle, self.bins_per_radian, self.config.angle_bins)
     }
 
     /// The world heading of the centre of bin `bin`.
     #[inline]
     pub fn bin_center(&self, bin: usize) -> f64 {
-        crate::pose::wrap_angle(bin as f64 / self.bins_per_radian)
+        bin_center(bin, self.bins_per_radian)
     }
 
     /// Whether the cell containing the world point `origin` is free (a look-up from anywhere else is 0).

@@ -279,26 +279,7 @@ impl RangeTable {
     /// bin 0).
     #[inline]
     pub fn bin_of(&self, angle: f64) -> usize {
-        let n = self.config.angle_bins;
-        let nf = n as f64;
-        // floor(angle · bins / 2π + ½) mod n. Headings in [−2π, 4π) take the fast path: shifted by n bins they are
-        // non-negative, so truncation is the floor, and at most two subtractions bring them into 0..n.
-        let y = angle * self.bins_per_radian + 0.5 + nf;
-        if y >= 0.0 && y < 3.0 * nf {
-            let mut b = y as usize;
-            if b >= n {
-                b -= n;
-            }
-            if b >= n {
-                b -= n;
-            }
-            return b;
-        }
-        if !y.is_finite() {
-            return 0;
-        }
-        let b = (y.floor() % nf + nf) % nf;
-        (b as usize).min(n - 1)
+        nearest_bin(angle, self.bins_per_radian, self.config.angle_bins)
     }
 
     /// The world heading of the centre of bin `bin`.
@@ -367,9 +348,34 @@ impl RangeTable {
     }
 }
 
+/// The bin of `n` nearest to a world heading (bin `b` centred on `b / bins_per_radian`; ties go to the next bin
+/// counter-clockwise; a non-finite heading maps to bin 0).
+#[inline]
+pub(crate) fn nearest_bin(angle: f64, bins_per_radian: f64, n: usize) -> usize {
+    let nf = n as f64;
+    // floor(angle · bins / 2π + ½) mod n. Headings in [−2π, 4π) take the fast path: shifted by n bins they are
+    // non-negative, so truncation is the floor, and at most two subtractions bring them into 0..n.
+    let y = angle * bins_per_radian + 0.5 + nf;
+    if y >= 0.0 && y < 3.0 * nf {
+        let mut b = y as usize;
+        if b >= n {
+            b -= n;
+        }
+        if b >= n {
+            b -= n;
+        }
+        return b;
+    }
+    if !y.is_finite() {
+        return 0;
+    }
+    let b = (y.floor() % nf + nf) % nf;
+    (b as usize).min(n - 1)
+}
+
 /// The world heading of the centre of bin `bin`, wrapped into (−π, π].
 #[inline]
-fn bin_center(bin: usize, bins_per_radian: f64) -> f64 {
+pub(crate) fn bin_center(bin: usize, bins_per_radian: f64) -> f64 {
     crate::pose::wrap_angle(bin as f64 / bins_per_radian)
 }
 

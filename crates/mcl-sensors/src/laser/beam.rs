@@ -393,13 +393,7 @@ impl BeamModel {
                 let beams = prepared.heading_bins[start..end].iter().zip(&prepared.terms[start..end]);
                 for (k, (&hb, t)) in beams.enumerate().take(m) {
                     let b = if fast_bins {
-                        let mut b = (base + hb) as i64 as usize;
-                        for _ in 0..3 {
-                            if b >= bins {
-                                b -= bins;
-                            }
-                        }
-                        b
+                        shifted_bin(base, hb, bins)
                     } else {
                         table.bin_of(pose.theta + prepared.heading[start + k])
                     };
@@ -447,17 +441,7 @@ impl BeamModel {
                 for ((gk, dk), ((&hb, &h), t)) in
                     gb.iter_mut().zip(db.iter_mut()).zip(beams.zip(&prepared.terms[start..end]))
                 {
-                    let b = if fast_bins {
-                        let mut b = (base + hb) as i64 as usize;
-                        for _ in 0..3 {
-                            if b >= bins {
-                                b -= bins;
-                            }
-                        }
-                        b
-                    } else {
-                        ct.bin_of(pose.theta + h)
-                    };
+                    let b = if fast_bins { shifted_bin(base, hb, bins) } else { ct.bin_of(pose.theta + h) };
                     let r = ct.range_grid(g0, b);
                     *gk = r as f32;
                     *dk = (t.z - r) as f32;
@@ -592,4 +576,18 @@ impl SensorModel for BeamModel {
             *o = self.log_likelihood(prepared, &Pose2 { x, y, theta });
         }
     }
+}
+
+/// The nearest of `bins` heading bins to `θ + h`, from `base = θ · bins / 2π + ½ + 2 · bins` and
+/// `hb = h · bins / 2π` with `|θ| ≤ 2π` and `h` in (−π, π]: the argument then lies in [bins/2, 3.5 bins], so the
+/// floor is a truncation and the modulo at most three subtractions.
+#[inline(always)]
+fn shifted_bin(base: f64, hb: f64, bins: usize) -> usize {
+    let mut b = (base + hb) as i64 as usize;
+    for _ in 0..3 {
+        if b >= bins {
+            b -= bins;
+        }
+    }
+    b
 }
