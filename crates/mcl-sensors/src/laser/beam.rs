@@ -434,36 +434,32 @@ impl BeamModel {
             let nb = bins as f64;
             let base = pose.theta * nb / TAU + 0.5 + 2.0 * nb;
             let fast_bins = pose.theta.abs() <= TAU;
-            while start < n {
-                let end = (start + BLOCK).min(n);
-                let (gb, db) = (&mut g[..end - start], &mut d[..end - start]);
-                let beams = prepared.heading_bins[start..end].iter().zip(&prepared.heading[start..end]);
-                for ((gk, dk), ((&hb, &h), t)) in
-                    gb.iter_mut().zip(db.iter_mut()).zip(beams.zip(&prepared.terms[start..end]))
-                {
-                    let b = if fast_bins { shifted_bin(base, hb, bins) } else { ct.bin_of(pose.theta + h) };
-                    let r = ct.range_grid(g0, b);
-                    *gk = r as f32;
-                    *dk = (t.z - r) as f32;
-                }
-                sum += self.mixture.log_density_block(
-                    &t32.z[start..end],
-                    &t32.constant[start..end],
-                    &t32.short_numerator[start..end],
-                    gb,
-                    db,
-                );
-                start = end;
-            }
-            return sum;
+            let (hb, h) = (&prepared.heading_bins, &prepared.heading);
+            return self.sum_blocks(prepared, |i| {
+                let b = if fast_bins { shifted_bin(base, hb[i], bins) } else { ct.bin_of(pose.theta + h[i]) };
+                ct.range_grid(g0, b)
+            });
         }
+        let (dx, dy) = (&prepared.dir_x, &prepared.dir_y);
+        self.sum_blocks(prepared, |i| {
+            self.mask.cast_grid(g0, Point2::new(c * dx[i] - s * dy[i], s * dx[i] + c * dy[i]), max_range)
+        })
+    }
+
+    /// `Σᵢ ln p(oᵢ | gᵢ)` over the prepared beams with `gᵢ = range(i)`, evaluated in blocks of [`BLOCK`] beams by
+    /// [`Mixture::log_density_block`] (the on-line and compressed-table paths).
+    #[inline(always)]
+    fn sum_blocks(&self, prepared: &PreparedBeams, mut range: impl FnMut(usize) -> f64) -> f64 {
+        let n = prepared.len();
+        let t32 = &prepared.terms32;
+        let (mut g, mut d) = ([0.0f32; BLOCK], [0.0f32; BLOCK]);
+        let mut sum = 0.0;
+        let mut start = 0;
         while start < n {
             let end = (start + BLOCK).min(n);
             let (gb, db) = (&mut g[..end - start], &mut d[..end - start]);
-            let terms = &prepared.terms[start..end];
-            let dirs = prepared.dir_x[start..end].iter().zip(&prepared.dir_y[start..end]);
-            for (((gk, dk), t), (&dx, &dy)) in gb.iter_mut().zip(db.iter_mut()).zip(terms).zip(dirs) {
-                let r = self.mask.cast_grid(g0, Point2::new(c * dx - s * dy, s * dx + c * dy), max_range);
+            for (k, ((gk, dk), t)) in gb.iter_mut().zip(db.iter_mut()).zip(&prepared.terms[start..end]).enumerate() {
+                let r = range(start + k);
                 *gk = r as f32;
                 *dk = (t.z - r) as f32;
             }
