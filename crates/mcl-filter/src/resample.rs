@@ -27,7 +27,7 @@
 //! the effective sample size falls below a fraction of the set size; Liu and Chen 1995, Doucet et al. 2000).
 
 use crate::particles::ParticleSet;
-use crate::pipeline::sequential;
+use crate::pipeline::{map_chunks, sequential};
 use crate::rng::CHUNK;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, Exp1};
@@ -248,13 +248,7 @@ struct Leftover {
 fn systematic_counts(weights: &[f64], n: usize, u: f64, counts: &mut [u32], scratch: &mut ResampleScratch) {
     let len = weights.len();
     let on_caller = sequential(len);
-    let chunk_sum = |c: &[f64]| c.iter().map(|&v| clean(v)).sum::<f64>();
-    if on_caller {
-        scratch.sums.clear();
-        scratch.sums.extend(weights.chunks(CHUNK).map(chunk_sum));
-    } else {
-        weights.par_chunks(CHUNK).map(chunk_sum).collect_into_vec(&mut scratch.sums);
-    }
+    map_chunks(weights, |c| c.iter().map(|&v| clean(v)).sum::<f64>(), &mut scratch.sums);
     let mut total = 0.0;
     for s in scratch.sums.iter_mut() {
         let v = *s;

@@ -35,7 +35,7 @@
 use crate::fingerprint::Fnv1a64;
 use crate::grid::{GridGeometry, Occupancy, OccupancyGrid};
 use crate::pose::Point2;
-use crate::range_table::{RangeTableConfig, RangeTableError, bin_center, nearest_bin};
+use crate::range_table::{RangeTableConfig, RangeTableError, bin_center, check_build, nearest_bin};
 use crate::raycast::BlockMask;
 use rayon::prelude::*;
 use std::f64::consts::TAU;
@@ -99,16 +99,8 @@ impl CompressedRangeTable {
     /// large (more than 65 535 cells across its diagonal) that a lane's coordinates would need a quantum above one
     /// cell, or whose intervals would not fit in memory ([`RangeTableError::TooLarge`]).
     pub fn build(grid: &OccupancyGrid, cfg: &RangeTableConfig) -> Result<Self, RangeTableError> {
+        check_build(grid, cfg)?;
         let bins = cfg.angle_bins;
-        if bins == 0 {
-            return Err(RangeTableError::BadAngleBins(bins));
-        }
-        if !(cfg.max_range.is_finite() && cfg.max_range > 0.0) {
-            return Err(RangeTableError::BadMaxRange(cfg.max_range));
-        }
-        if grid.free_count() == 0 {
-            return Err(RangeTableError::NoFreeCells);
-        }
         let geometry = *grid.geometry();
         let (w, h) = (geometry.width(), geometry.height());
         let too_large = || RangeTableError::TooLarge {
@@ -226,7 +218,8 @@ impl CompressedRangeTable {
         self.config.angle_bins
     }
 
-    /// The along-lane quantum in cells: a look-up is within half of it of the exact cast from the lane's centre line.
+    /// The along-lane quantum in cells: a look-up is within one quantum of the exact cast from the lane's centre
+    /// line (module documentation).
     #[inline]
     pub fn quantum_cells(&self) -> f64 {
         self.quantum
@@ -252,10 +245,16 @@ impl CompressedRangeTable {
     /// Whether the cell containing the world point `origin` is free (a look-up from anywhere else is 0).
     #[inline]
     pub fn is_free_at(&self, origin: Point2) -> bool {
-        match self.geometry.world_to_cell(origin) {
-            Some((ix, iy)) => self.is_free_cell(self.geometry.index(ix, iy)),
-            None => false,
-        }
+        self.free_grid_point(origin).is_some()
+    }
+
+    /// The world point `origin` in grid coordinates (cells), for [`CompressedRangeTable::range_grid`], when its
+    /// cell is free; `None` otherwise (where every look-up is 0).
+    #[inline]
+    pub fn free_grid_point(&self, origin: Point2) -> Option<Point2> {
+        let g = self.geometry.world_to_grid(origin);
+        let (ix, iy) = self.geometry.grid_to_cell(g)?;
+        self.is_free_cell(self.geometry.index(ix, iy)).then_some(g)
     }
 
     #[inline]
@@ -267,11 +266,7 @@ impl CompressedRangeTable {
     /// documentation); 0 when the cell of `origin` is not free or `origin` is outside the map.
     #[inline]
     pub fn range(&self, origin: Point2, angle: f64) -> f64 {
-        let g = self.geometry.world_to_grid(origin);
-        match self.geometry.grid_to_cell(g) {
-            Some((ix, iy)) if self.is_free_cell(self.geometry.index(ix, iy)) => self.range_grid(g, self.bin_of(angle)),
-            _ => 0.0,
-        }
+        self.free_grid_point(origin).map_or(0.0, |g| self.range_grid(g, self.bin_of(angle)))
     }
 
     /// The range in metres from the point `g` in grid coordinates (cells) along bin `bin`, without the free-cell

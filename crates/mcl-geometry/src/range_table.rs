@@ -160,16 +160,8 @@ impl RangeTable {
     /// centres, exactly as [`BlockMask::cast`] with `cfg.raycast`. Built in parallel with rayon; every row depends
     /// only on the map, so the table is identical for any number of threads.
     pub fn build(grid: &OccupancyGrid, cfg: &RangeTableConfig) -> Result<RangeTable, RangeTableError> {
-        if cfg.angle_bins == 0 {
-            return Err(RangeTableError::BadAngleBins(cfg.angle_bins));
-        }
-        if !(cfg.max_range.is_finite() && cfg.max_range > 0.0) {
-            return Err(RangeTableError::BadMaxRange(cfg.max_range));
-        }
+        check_build(grid, cfg)?;
         let free = grid.free_count();
-        if free == 0 {
-            return Err(RangeTableError::NoFreeCells);
-        }
         let bins = cfg.angle_bins;
         let too_large = || RangeTableError::TooLarge {
             free_cells: free,
@@ -346,6 +338,21 @@ impl RangeTable {
         }
         h.finish()
     }
+}
+
+/// The checks every range table makes before building: at least one bin, a positive finite maximum range and a
+/// map with a free cell.
+pub(crate) fn check_build(grid: &OccupancyGrid, cfg: &RangeTableConfig) -> Result<(), RangeTableError> {
+    if cfg.angle_bins == 0 {
+        return Err(RangeTableError::BadAngleBins(cfg.angle_bins));
+    }
+    if !(cfg.max_range.is_finite() && cfg.max_range > 0.0) {
+        return Err(RangeTableError::BadMaxRange(cfg.max_range));
+    }
+    if grid.free_count() == 0 {
+        return Err(RangeTableError::NoFreeCells);
+    }
+    Ok(())
 }
 
 /// The bin of `n` nearest to a world heading (bin `b` centred on `b / bins_per_radian`; ties go to the next bin

@@ -38,32 +38,43 @@ fn table_value(table: &str, label: &str) -> f64 {
     line[label.len()..].split_whitespace().next().unwrap().trim_end_matches('%').parse().unwrap()
 }
 
+/// The CSAIL join file and the `--reference-frame` / `--align` value that puts its poses in the map's frame.
+fn csail_reference() -> (String, String) {
+    (
+        fx("logs/mit-csail-406scans-raw-vs-corrected.txt"),
+        format!("map-alignment:{}:csail", fx("logs/ALIGNMENT_derived.txt")),
+    )
+}
+
+/// `mcl localize` over the first 200 CSAIL scans from the first reference pose, seed 7, with a parameter file.
+fn localize_csail_head(params: &str, out: &str) -> Output {
+    let (join, align) = csail_reference();
+    ok(&[
+        "localize",
+        "--log",
+        &fx("logs/mit-csail-head200.clf"),
+        "--map",
+        &fx("maps/csail.yaml"),
+        "--params",
+        params,
+        "--init",
+        &format!("first-reference:{join}"),
+        "--reference-frame",
+        &align,
+        "--out",
+        out,
+        "--seed",
+        "7",
+        "--quiet",
+    ])
+}
+
 #[test]
 fn csail_tracking_from_the_first_reference_pose_is_accurate_and_deterministic() {
     let dir = temp_dir("csail");
     let traj = dir.join("csail.traj").display().to_string();
-    let join = fx("logs/mit-csail-406scans-raw-vs-corrected.txt");
-    let align = format!("map-alignment:{}:csail", fx("logs/ALIGNMENT_derived.txt"));
-    let run = |out: &str| {
-        ok(&[
-            "localize",
-            "--log",
-            &fx("logs/mit-csail-head200.clf"),
-            "--map",
-            &fx("maps/csail.yaml"),
-            "--params",
-            &fx("real/params/nav2-default.yaml"),
-            "--init",
-            &format!("first-reference:{join}"),
-            "--reference-frame",
-            &align,
-            "--out",
-            out,
-            "--seed",
-            "7",
-            "--quiet",
-        ])
-    };
+    let (join, align) = csail_reference();
+    let run = |out: &str| localize_csail_head(&fx("real/params/nav2-default.yaml"), out);
     let out = run(&traj);
     assert!(String::from_utf8_lossy(&out.stdout).contains("filter updates"));
     // The trajectory starts at the scan of the first reference pose (scan 61 of the log) and has one line per
@@ -123,26 +134,8 @@ fn csail_tracking_with_the_beam_model_on_a_compressed_table() {
     )
     .unwrap();
     let traj = dir.join("beam.traj").display().to_string();
-    let join = fx("logs/mit-csail-406scans-raw-vs-corrected.txt");
-    let align = format!("map-alignment:{}:csail", fx("logs/ALIGNMENT_derived.txt"));
-    ok(&[
-        "localize",
-        "--log",
-        &fx("logs/mit-csail-head200.clf"),
-        "--map",
-        &fx("maps/csail.yaml"),
-        "--params",
-        &params.display().to_string(),
-        "--init",
-        &format!("first-reference:{join}"),
-        "--reference-frame",
-        &align,
-        "--out",
-        &traj,
-        "--seed",
-        "7",
-        "--quiet",
-    ]);
+    let (join, align) = csail_reference();
+    localize_csail_head(&params.display().to_string(), &traj);
     let eval = ok(&["evaluate", "--estimate", &traj, "--reference", &join, "--align", &align]);
     let table = String::from_utf8_lossy(&eval.stdout).into_owned();
     assert!(table_value(&table, "ATE position RMSE") < 0.3, "{table}");

@@ -118,25 +118,17 @@ impl BeamModelParams {
     /// building; build it once and share it with [`BeamModelParams::validate_with_table`]).
     pub fn validate(&self, map: &OccupancyGrid) -> Result<BeamModel, SensorParamsError> {
         let mixture = self.check(map)?;
-        let (mut table, mut compressed) = (None, None);
-        match self.backend {
-            RaycastBackend::Online => {}
+        let cfg = |angle_bins| RangeTableConfig { angle_bins, max_range: self.laser_max_range, raycast: self.raycast };
+        let (table, compressed) = match self.backend {
+            RaycastBackend::Online => (None, None),
             RaycastBackend::RangeTable { angle_bins } => {
-                table = Some(Arc::new(RangeTable::build(
-                    map,
-                    &RangeTableConfig { angle_bins, max_range: self.laser_max_range, raycast: self.raycast },
-                )?))
+                (Some(Arc::new(RangeTable::build(map, &cfg(angle_bins))?)), None)
             }
             RaycastBackend::CompressedTable { angle_bins } => {
-                compressed = Some(Arc::new(CompressedRangeTable::build(
-                    map,
-                    &RangeTableConfig { angle_bins, max_range: self.laser_max_range, raycast: self.raycast },
-                )?))
+                (None, Some(Arc::new(CompressedRangeTable::build(map, &cfg(angle_bins))?)))
             }
-        }
-        let mut model = BeamModel::new(*self, mixture, map, table);
-        model.compressed = compressed;
-        Ok(model)
+        };
+        Ok(BeamModel::new(*self, mixture, map, table, compressed))
     }
 
     /// Like [`BeamModelParams::validate`] with the range-table back-end, reusing a table built before (for the same
@@ -149,7 +141,7 @@ impl BeamModelParams {
         let params = Self { backend: RaycastBackend::RangeTable { angle_bins: table.angle_bins() }, ..*self };
         let mixture = params.check(map)?;
         check_table(&table, map, &self.raycast, self.laser_max_range)?;
-        Ok(BeamModel::new(params, mixture, map, Some(table)))
+        Ok(BeamModel::new(params, mixture, map, Some(table), None))
     }
 }
 
@@ -243,7 +235,13 @@ impl PreparedBeams {
 }
 
 impl BeamModel {
-    fn new(params: BeamModelParams, mixture: Mixture, map: &OccupancyGrid, table: Option<Arc<RangeTable>>) -> Self {
+    fn new(
+        params: BeamModelParams,
+        mixture: Mixture,
+        map: &OccupancyGrid,
+        table: Option<Arc<RangeTable>>,
+        compressed: Option<Arc<CompressedRangeTable>>,
+    ) -> Self {
         let (yaw_sin, yaw_cos) = map.geometry().origin().theta.sin_cos();
         let code_factors =
             table.as_ref().map(|t| (0..=u16::MAX).map(|c| mixture.expected_range_factors(t.decode(c))).collect());
@@ -252,7 +250,7 @@ impl BeamModel {
             mixture,
             mask: Arc::new(map.block_mask(&params.raycast)),
             table,
-            compressed: None,
+            compressed,
             code_factors,
             yaw_cos,
             yaw_sin,
@@ -321,8 +319,7 @@ impl BeamModel {
             Point2::new(pose.x + c * prep.sensor.x - s * prep.sensor.y, pose.y + s * prep.sensor.x + c * prep.sensor.y);
         let max_range = self.params.laser_max_range;
         if let Some(ct) = &self.compressed {
-            if ct.is_free_at(sensor) {
-                let g = ct.geometry().world_to_grid(sensor);
+            if let Some(g) = ct.free_grid_point(sensor) {
                 for (i, &h) in prep.heading.iter().enumerate() {
                     f(i, ct.range_grid(g, ct.bin_of(pose.theta + h)));
                 }
@@ -424,11 +421,8 @@ impl BeamModel {
             pose.x + c * prepared.sensor.x - s * prepared.sensor.y,
             pose.y + s * prepared.sensor.x + c * prepared.sensor.y,
         );
-        let g0 = self.mask.geometry().world_to_grid(sensor);
         if let Some(ct) = &self.compressed {
-            if !ct.is_free_at(sensor) {
-                return prepared.blocked_log_likelihood;
-            }
+            let Some(g0) = ct.free_grid_point(sensor) else { return prepared.blocked_log_likelihood };
             // The nearest bins as on the full table's path.
             let bins = ct.angle_bins();
             let nb = bins as f64;
@@ -440,6 +434,7 @@ impl BeamModel {
                 ct.range_grid(g0, b)
             });
         }
+        let g0 = self.mask.geometry().world_to_grid(sensor);
         let (dx, dy) = (&prepared.dir_x, &prepared.dir_y);
         self.sum_blocks(prepared, |i| {
             self.mask.cast_grid(g0, Point2::new(c * dx[i] - s * dy[i], s * dx[i] + c * dy[i]), max_range)
