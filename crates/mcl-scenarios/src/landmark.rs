@@ -12,7 +12,7 @@
 
 use crate::error::{Context, Result};
 use crate::robot::{Robot, Route};
-use mcl_filter::{FilterParams, ParticleFilter, ParticleSet, Rng, StepContext, UniformBox};
+use mcl_filter::{FilterParams, ParticleFilter, ParticleSet, Rng, StepContext, StepReport, UniformBox};
 use mcl_geometry::PoseBox;
 use mcl_geometry::{Point2, Pose2};
 use mcl_motion::{Odometry, OdometryModel, OdometryParams};
@@ -151,6 +151,18 @@ impl LandmarkConfig {
         filter_rng: Rng,
         observe: &mut dyn FnMut(usize, &ParticleSet, Point2) -> Result<()>,
     ) -> Result<Vec<f64>> {
+        self.run_filter_reported(params, world, filter_rng, &mut |t, set, _, mean| observe(t, set, mean))
+    }
+
+    /// [`Self::run_filter`], calling `observe(step, particles, report, estimate)` after every step with the
+    /// filter's [`StepReport`] (weights by kind of sample, effective sample size, timing), for diagnostics.
+    pub fn run_filter_reported(
+        &self,
+        params: &FilterParams,
+        world: &World,
+        filter_rng: Rng,
+        observe: &mut dyn FnMut(usize, &ParticleSet, &StepReport, Point2) -> Result<()>,
+    ) -> Result<Vec<f64>> {
         let config = params.validate().context("filter parameters")?;
         let motion = motion_model(self.odometry_alphas)?;
         let sensor = self.camera(self.filter_noise.unwrap_or(self.noise))?;
@@ -163,10 +175,11 @@ impl LandmarkConfig {
 
         let mut errors = Vec::with_capacity(world.readings.len());
         for t in 0..world.readings.len() {
-            filter.step(&ctx, &world.odometry[t], &world.readings[t]).with_context(|| format!("step {}", t + 1))?;
+            let report =
+                filter.step(&ctx, &world.odometry[t], &world.readings[t]).with_context(|| format!("step {}", t + 1))?;
             let mean = mean_position(filter.particles()).context("no particle has a finite weight")?;
             errors.push(100.0 * mean.distance(world.truth[t + 1].position()));
-            observe(t + 1, filter.particles(), mean)?;
+            observe(t + 1, filter.particles(), &report, mean)?;
         }
         Ok(errors)
     }
