@@ -16,6 +16,7 @@ pub mod journal;
 pub mod lock;
 pub mod plot;
 pub mod progress;
+pub mod render;
 pub mod runner;
 pub mod stats;
 

@@ -68,6 +68,19 @@ impl RangeScan {
         self.ranges[i] >= self.max_range
     }
 
+    /// The end points, in the frame of `pose`'s parent (the map for a pose in the map), of the beams that returned
+    /// (finite and shorter than the maximum range), for a robot at `pose`.
+    pub fn end_points(&self, pose: &Pose2) -> Vec<mcl_geometry::Point2> {
+        let s = pose.compose(&self.sensor_in_robot);
+        let returned = self.ranges.iter().enumerate().filter(|(_, r)| r.is_finite() && **r < self.max_range);
+        returned
+            .map(|(i, &r)| {
+                let a = s.theta + self.angle(i);
+                mcl_geometry::Point2::new(s.x + r * a.cos(), s.y + r * a.sin())
+            })
+            .collect()
+    }
+
     /// Checks the geometry and the ranges: finite angles, positive finite `max_range`, finite sensor pose, and every
     /// range non-negative and not NaN (`+inf` is accepted as "no return").
     pub fn validate(&self) -> Result<(), ScanError> {
@@ -90,5 +103,26 @@ impl RangeScan {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn end_points_are_the_returned_beams_in_the_parent_frame() {
+        let scan = RangeScan {
+            angle_min: 0.0,
+            angle_increment: std::f64::consts::FRAC_PI_2,
+            max_range: 10.0,
+            sensor_in_robot: Pose2::new(0.5, 0.0, 0.0),
+            ranges: vec![2.0, f64::INFINITY, 10.0, 1.0],
+        };
+        // Robot at (1, 1) facing +y: the sensor is at (1, 1.5); beam 0 points along +y, beam 3 along +x.
+        let ends = scan.end_points(&Pose2::new(1.0, 1.0, std::f64::consts::FRAC_PI_2));
+        assert_eq!(ends.len(), 2);
+        assert!((ends[0].x - 1.0).abs() < 1e-12 && (ends[0].y - 3.5).abs() < 1e-12, "{:?}", ends[0]);
+        assert!((ends[1].x - 2.0).abs() < 1e-12 && (ends[1].y - 1.5).abs() < 1e-12, "{:?}", ends[1]);
     }
 }

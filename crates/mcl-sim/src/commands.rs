@@ -2,12 +2,12 @@
 //! as a `clap::Args` struct and runs with one function; errors come back as `anyhow` errors naming the file, line
 //! or parameter, which `mcl` prints before exiting with a non-zero status.
 
-use crate::render::{GifWriter, Renderer, Scene, save_png};
 use anyhow::{Context, Result, anyhow, bail};
 use mcl_filter::Algorithm;
 use mcl_geometry::{Point2, Pose2};
 use mcl_harness::journal::atomic_write;
 use mcl_harness::progress::Progress;
+use mcl_harness::render::{GifWriter, Renderer, Scene, save_png};
 use mcl_localizer::dual::{DualTraining, RealDual};
 use mcl_localizer::evaluate::{EvalReport, EvalSettings, evaluate_trajectory};
 use mcl_localizer::inputs::{FrameSpec, InitSpec, LogFormat, check_output, read_map, read_reference};
@@ -298,9 +298,10 @@ impl<'a> Pictures<'a> {
         self.particles.clear();
         self.particles.extend(v.particles.poses().iter());
         let t0 = *self.first_time.get_or_insert(v.timestamp);
+        let ends = v.scan.end_points(&v.estimate);
         let scene = Scene {
             particles: &self.particles,
-            scan: Some((v.scan, v.estimate)),
+            scan: Some(&ends),
             estimate: Some(v.estimate),
             path: &self.path,
             stamp: format!("update {k}, scan {}, t = {:.1} s", v.scan_idx, v.timestamp - t0),
@@ -674,7 +675,7 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     let grid = match args.window {
         Some(w) => {
             let last = traj.points[traj.len() - 1].pose.position();
-            super::render::crop(&map.grid, last, w / 2.0)
+            mcl_harness::render::crop(&map.grid, last, w / 2.0)
                 .ok_or_else(|| anyhow!("--window: the last pose ({:.2}, {:.2}) is off the map", last.x, last.y))?
         }
         None => map.grid.clone(),
@@ -686,8 +687,9 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     let t0 = traj.points[0].timestamp;
     let scene_at = |i: usize| {
         let p = traj.points[i];
+        let ends = scan_at(p.timestamp).map(|s| s.end_points(&p.pose));
         renderer.draw(&Scene {
-            scan: scan_at(p.timestamp).map(|s| (s, p.pose)),
+            scan: ends.as_deref(),
             estimate: Some(p.pose),
             reference: ref_at(p.timestamp),
             path: &path[..=i],

@@ -11,7 +11,6 @@
 pub mod commands;
 pub mod datasets;
 pub mod experiments;
-pub mod render;
 pub mod snapshot;
 
 /// The git revision the program was built from (`-dirty` when tracked files had changed; `unknown` outside a git

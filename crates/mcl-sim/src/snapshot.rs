@@ -8,12 +8,12 @@
 //! `sonar` as in `laser-kidnap` and `sonar-kidnap`, `ceiling` as in `ceiling`). PNGs are written atomically as
 //! `step-NNNN.png`, with `errors.csv` holding the position error after every step.
 
-use crate::render::{Renderer, Scene, save_png};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use mcl_filter::{Algorithm, DualSampler, FilterParams, ParticleSet, SensorModel, seeded_for};
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2};
 use mcl_harness::experiment::{Csv, fmt};
+use mcl_harness::render::{Renderer, Scene, save_png};
 use mcl_harness::runner::point_hash;
 use mcl_localizer::limits::{self, Limit};
 use mcl_scenarios::landmark::LandmarkConfig;

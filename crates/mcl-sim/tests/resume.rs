@@ -230,9 +230,7 @@ fn final_files_are_written_only_through_the_atomic_writer() {
         // Unit tests (after `#[cfg(test)]`) write fixtures directly; only library code counts.
         for (i, line) in text.lines().enumerate().take_while(|(_, l)| !l.starts_with("#[cfg(test)]")) {
             let direct = line.contains("fs::write(") || line.contains("File::create(");
-            // The GIF writer streams frames into a temporary file it renames at the end.
-            let allowed = rel == "render.rs" && line.contains("File::create(&tmp)");
-            if direct && !allowed && !line.trim_start().starts_with("//") {
+            if direct && !line.trim_start().starts_with("//") {
                 offenders.push(format!("src/{rel}:{}: {}", i + 1, line.trim()));
             }
         }

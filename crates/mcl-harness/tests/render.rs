@@ -3,7 +3,7 @@
 
 use image::Rgb;
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2};
-use mcl_sim::render::{ESTIMATE, GifWriter, PARTICLE, Renderer, Scene, crop};
+use mcl_harness::render::{ESTIMATE, GifWriter, PARTICLE, Renderer, SCAN, Scene, crop};
 fn room() -> OccupancyGrid {
     let geo = GridGeometry::new(100, 60, 0.1, Pose2::IDENTITY).unwrap();
     let mut g = OccupancyGrid::filled(geo, Occupancy::Free);
@@ -19,8 +19,10 @@ fn scenes_draw_their_parts_where_they_belong() {
     let r = Renderer::new(&room(), 500);
     assert_eq!(r.size(), (500, 300));
     let particles = [Pose2::new(2.0, 3.0, 0.0); 5];
+    let ends = [Point2::new(6.0, 4.0)];
     let scene = Scene {
         particles: &particles,
+        scan: Some(&ends),
         estimate: Some(Pose2::new(8.0, 3.0, 0.0)),
         stamp: "step 7".into(),
         ..Default::default()
@@ -29,6 +31,8 @@ fn scenes_draw_their_parts_where_they_belong() {
     // World (2, 3) is pixel (100, 150); the estimate at (8, 3) is pixel (400, 150).
     assert_eq!(*img.get_pixel(100, 150), PARTICLE);
     assert_eq!(*img.get_pixel(400, 150), ESTIMATE);
+    // The scan end point at (6, 4) is pixel (300, 100).
+    assert_eq!(*img.get_pixel(300, 100), SCAN);
     // The bottom wall is dark, the free space white.
     assert!(img.get_pixel(250, 298).0[0] < 100);
     assert_eq!(*img.get_pixel(250, 100), Rgb([255, 255, 255]));

@@ -7,13 +7,12 @@
 //! The map is scaled so that its larger side is `max_size` pixels (cells are averaged when shrinking, repeated when
 //! growing); everything is drawn in the map's grid frame, so rotated map origins are handled.
 
+use crate::journal::atomic_write;
+use crate::plot::{Mark, Overlay, overlay};
 use anyhow::{Context, Result};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, Rgb, RgbImage};
 use mcl_geometry::{GridGeometry, Occupancy, OccupancyGrid, Point2, Pose2};
-use mcl_harness::journal::atomic_write;
-use mcl_harness::plot::{Mark, Overlay, overlay};
-use mcl_sensors::RangeScan;
 use std::path::{Path, PathBuf};
 
 /// Particles.
@@ -34,8 +33,8 @@ pub const REFERENCE_PATH: Rgb<u8> = Rgb([180, 120, 200]);
 pub struct Scene<'a> {
     /// Particle positions and headings.
     pub particles: &'a [Pose2],
-    /// A scan and the robot pose to draw it from.
-    pub scan: Option<(&'a RangeScan, Pose2)>,
+    /// End points of a scan in the map frame (for example drawn from the estimate).
+    pub scan: Option<&'a [Point2]>,
     /// The estimate.
     pub estimate: Option<Pose2>,
     /// The reference pose.
@@ -173,14 +172,8 @@ impl Renderer {
                 dot(&mut img, self.pixel(p.position()), r, PARTICLE);
             }
         }
-        if let Some((scan, pose)) = scene.scan {
-            let s = pose.compose(&scan.sensor_in_robot);
-            for (i, &range) in scan.ranges.iter().enumerate() {
-                if range.is_finite() && range < scan.max_range {
-                    let a = s.theta + scan.angle(i);
-                    dot(&mut img, self.pixel(Point2::new(s.x + range * a.cos(), s.y + range * a.sin())), r, SCAN);
-                }
-            }
+        for &p in scene.scan.unwrap_or_default() {
+            dot(&mut img, self.pixel(p), r, SCAN);
         }
         let tick = 6.0 + 6.0 * f64::from(r as u8);
         for (pose, c) in [(scene.reference, REFERENCE), (scene.estimate, ESTIMATE)] {
