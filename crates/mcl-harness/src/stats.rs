@@ -96,6 +96,41 @@ pub fn median(values: &[f64]) -> f64 {
     mcl_filter::math::median_in_place(&mut v)
 }
 
+/// Per-step summaries of runs that recorded a value after each step (over the steps every run has).
+pub fn per_step<V: AsRef<[f64]>>(runs: &[V]) -> Vec<Summary> {
+    let steps = runs.iter().map(|c| c.as_ref().len()).min().unwrap_or(0);
+    (0..steps).map(|t| summarize(&runs.iter().map(|c| c.as_ref()[t]).collect::<Vec<f64>>())).collect()
+}
+
+/// Mean of the per-step means over steps `from..=to` (1-based, clipped to the curve).
+pub fn window_mean(curve: &[Summary], from: usize, to: usize) -> f64 {
+    let w = &curve[(from - 1).min(curve.len())..to.min(curve.len())];
+    w.iter().map(|s| s.mean).sum::<f64>() / w.len() as f64
+}
+
+/// First step after `after` from which the mean stays within 1.5× of its mean over the 20 steps up to `after` for
+/// ten steps in a row (1-based), if any.
+pub fn recovery_step(curve: &[Summary], after: usize) -> Option<usize> {
+    let level = 1.5 * window_mean(curve, after.saturating_sub(19).max(1), after);
+    let mut run = 0;
+    for (t, step) in curve.iter().enumerate().skip(after) {
+        if step.mean <= level {
+            run += 1;
+            if run == 10 {
+                return Some(t + 1 - 9);
+            }
+        } else {
+            run = 0;
+        }
+    }
+    None
+}
+
+/// The percentage of the values above `threshold` (0 for none).
+pub fn percent_above(values: &[f64], threshold: f64) -> f64 {
+    100.0 * values.iter().filter(|&&v| v > threshold).count() as f64 / values.len().max(1) as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -161,5 +196,22 @@ mod tests {
         }
         let rate = f64::from(covered) / f64::from(trials);
         assert!((rate - 0.95).abs() < 0.01, "coverage {rate}");
+    }
+
+    #[test]
+    fn per_step_windows_recovery_and_shares() {
+        let runs = vec![vec![1.0, 10.0, 1.0, 1.0], vec![3.0, 30.0, 3.0, 3.0, 5.0]];
+        let curve = per_step(&runs);
+        assert_eq!(curve.len(), 4);
+        assert_eq!(curve.iter().map(|s| s.mean).collect::<Vec<_>>(), vec![2.0, 20.0, 2.0, 2.0]);
+        assert_eq!(window_mean(&curve, 1, 2), 11.0);
+        assert_eq!(window_mean(&curve, 3, 9), 2.0);
+        // Ten steps back at the level of the first: recovered at step 3 after a spike at step 2.
+        let long: Vec<Summary> =
+            [2.0, 20.0].into_iter().chain([2.0; 12]).map(|m| Summary { n: 1, mean: m, ci95: 0.0, median: m }).collect();
+        assert_eq!(recovery_step(&long, 1), Some(3));
+        assert_eq!(recovery_step(&long[..8], 1), None);
+        assert_eq!(percent_above(&[1.0, 250.0, 300.0, 100.0], 200.0), 50.0);
+        assert_eq!(percent_above(&[], 200.0), 0.0);
     }
 }

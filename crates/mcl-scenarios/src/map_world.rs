@@ -33,10 +33,41 @@ pub struct RunConfig {
     /// After this step the odometry reports a spurious extra motion (in the robot frame) that did not happen: the
     /// unexplained odometry error of the article's §6.3.
     pub odometry_jump: Option<(usize, [f64; 3])>,
+    /// Odometry failures along the run (the article's §6.2 kidnapping protocol); `None`: none.
+    pub odometry_failures: Option<OdometryFailures>,
     /// Which point estimate the error is measured from.
     pub estimate: EstimateKind,
     /// How the filter starts.
     pub start: StartKind,
+}
+
+/// Large unmodelled odometry errors that occur at a rate per metre driven: after a step of `d` metres, with
+/// probability `1 − (1 − rate_per_m)^d`, the odometry reports an extra motion that did not happen, a translation of a
+/// length uniform in `translation_m` in a uniformly random direction and a rotation uniform in ±`max_rotation_deg`;
+/// later readings continue from the corrupted pose (a wheel slipping on a bump, a collision, the robot pushed).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct OdometryFailures {
+    /// Probability of a failure per metre driven (the article: 0.01).
+    pub rate_per_m: f64,
+    /// Range of the spurious translation, metres.
+    pub translation_m: [f64; 2],
+    /// Largest spurious rotation, degrees.
+    pub max_rotation_deg: f64,
+}
+
+impl OdometryFailures {
+    /// The odometry error the step reports on top of its true motion of `distance` metres, if one occurs.
+    fn draw(&self, distance: f64, rng: &mut Rng) -> Option<Pose2> {
+        let p = 1.0 - (1.0 - self.rate_per_m).powf(distance);
+        if !(distance > 0.0 && rng.random::<f64>() < p) {
+            return None;
+        }
+        let [lo, hi] = self.translation_m;
+        let len = lo + (hi - lo) * rng.random::<f64>();
+        let dir = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let rot = self.max_rotation_deg.to_radians() * (2.0 * rng.random::<f64>() - 1.0);
+        Some(Pose2::new(len * dir.cos(), len * dir.sin(), rot))
+    }
 }
 
 /// How the filter is initialised.
@@ -98,6 +129,7 @@ impl Default for RunConfig {
             control_alphas: [0.05, 0.01, 0.05, 0.01],
             kidnap_after: None,
             odometry_jump: None,
+            odometry_failures: None,
             estimate: EstimateKind::HeaviestCluster,
             start: StartKind::Uniform,
         }
@@ -172,6 +204,11 @@ where
             {
                 // The odometry reports a motion that did not happen; later readings continue from the jumped pose.
                 odom.to = odom.to.compose(&Pose2::new(x, y, theta));
+                robot.set_odometry_pose(odom.to);
+            }
+            let driven = odom.relative().x.hypot(odom.relative().y);
+            if let Some(jump) = self.run.odometry_failures.and_then(|f| f.draw(driven, rng)) {
+                odom.to = odom.to.compose(&jump);
                 robot.set_odometry_pose(odom.to);
             }
             world.odometry.push(odom);

@@ -11,9 +11,9 @@ use mcl_filter::{Either, SensorModel};
 use mcl_geometry::OccupancyGrid;
 use mcl_sensors::learned::{beam_model_fingerprint, pose_bounds};
 use mcl_sensors::{
-    ArticleFeatures, BeamModel, BeamModelParams, FreeSpaceUniform, LearnedDual, RangeScan, RaycastBackend,
-    RobustFeatureConfig, RobustFeatures, ScanFeatures, ScanGeometry, SonarModel, SonarParams, SyntheticConfig,
-    free_space_of, recommended_grid_config, synthetic_training_set,
+    ArticleFeatures, BeamModel, BeamModelParams, FreeSpaceUniform, LearnedDual, LikelihoodField, LikelihoodFieldParams,
+    RangeScan, RaycastBackend, RobustFeatureConfig, RobustFeatures, ScanFeatures, ScanGeometry, SonarModel,
+    SonarParams, SyntheticConfig, free_space_of, recommended_grid_config, synthetic_training_set,
 };
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -74,6 +74,10 @@ pub struct RangeScenarioConfig {
     pub table_bins: usize,
     /// Weight of unexpected short readings in the *simulated* laser (people blocking beams); `None`: the filter's.
     pub simulated_z_short: Option<f64>,
+    /// The laser model the filter weighs with: `None`, the simulated sensor's own beam model (through the range
+    /// table); `Some`, a likelihood field (the model of nav2_amcl and beluga), whatever the simulated sensor is. The
+    /// sonar always uses its own model.
+    pub filter_likelihood_field: Option<LikelihoodFieldParams>,
     /// Features of the learned dual sampler.
     pub features: FeatureChoice,
     /// Synthetic training scans of the learned dual sampler.
@@ -95,6 +99,7 @@ impl RangeScenarioConfig {
             laser_max_range: 10.0,
             table_bins: 360,
             simulated_z_short: None,
+            filter_likelihood_field: None,
             features: FeatureChoice::Article,
             training_scans: 300_000,
             training_seed: 1,
@@ -114,24 +119,36 @@ pub fn load_map(name: &str) -> Result<OccupancyGrid> {
 }
 
 /// The range sensor of a scenario: the laser beam model (with the geometry of its simulated scans) or the sonar
-/// ring, behind one type, so one world type serves both scenarios.
+/// ring, behind one type, so one world type serves both scenarios; the filter weighs with `field` when there is
+/// one, with `model` otherwise.
 pub struct RangeModel {
-    /// The model the filter weights with.
+    /// The sensor's model: what [`RangeModel::simulate`] draws from, and what the filter weighs with unless
+    /// `field` is set.
     pub model: Either<BeamModel, SonarModel>,
+    /// A likelihood field the filter weighs with instead of `model` (laser only).
+    pub field: Option<LikelihoodField>,
     /// The beams of simulated laser scans (unused for the sonar, whose ring is part of its model).
     pub geometry: ScanGeometry,
 }
 
 impl SensorModel for RangeModel {
     type Reading = RangeScan;
-    type Prepared = <Either<BeamModel, SonarModel> as SensorModel>::Prepared;
+    type Prepared =
+        Either<<Either<BeamModel, SonarModel> as SensorModel>::Prepared, <LikelihoodField as SensorModel>::Prepared>;
 
     fn prepare(&self, reading: &RangeScan) -> Self::Prepared {
-        self.model.prepare(reading)
+        match &self.field {
+            Some(f) => Either::Right(f.prepare(reading)),
+            None => Either::Left(self.model.prepare(reading)),
+        }
     }
 
     fn log_likelihoods(&self, prepared: &Self::Prepared, poses: mcl_filter::Poses<'_>, out: &mut [f64]) {
-        self.model.log_likelihoods(prepared, poses, out)
+        match (prepared, &self.field) {
+            (Either::Right(p), Some(f)) => f.log_likelihoods(p, poses, out),
+            (Either::Left(p), _) => self.model.log_likelihoods(p, poses, out),
+            (Either::Right(_), None) => out.fill(f64::NAN),
+        }
     }
 }
 
@@ -165,7 +182,11 @@ fn models(cfg: &RangeScenarioConfig, map: &OccupancyGrid, z_short: Option<f64>) 
             }
             let geometry = ScanGeometry::front_180(cfg.laser_beams);
             let fp = beam_model_fingerprint(&p, &geometry);
-            Ok((RangeModel { model: Either::Left(p.validate(map).context("laser model")?), geometry }, fp))
+            let field = match &cfg.filter_likelihood_field {
+                Some(f) => Some(f.validate(map).context("the filter's likelihood field")?),
+                None => None,
+            };
+            Ok((RangeModel { model: Either::Left(p.validate(map).context("laser model")?), field, geometry }, fp))
         }
         RangeSensor::Sonar => {
             let mut p = SonarParams::at_noise_level(cfg.noise);
@@ -173,7 +194,7 @@ fn models(cfg: &RangeScenarioConfig, map: &OccupancyGrid, z_short: Option<f64>) 
             let mut h = mcl_geometry::Fnv1a64::new();
             h.write(serde_json::to_string(&p).context("sonar parameters")?.as_bytes());
             let model = Either::Right(p.validate(map).context("sonar model")?);
-            Ok((RangeModel { model, geometry: ScanGeometry::front_180(cfg.laser_beams) }, h.finish()))
+            Ok((RangeModel { model, field: None, geometry: ScanGeometry::front_180(cfg.laser_beams) }, h.finish()))
         }
     }
 }
@@ -184,6 +205,9 @@ fn models(cfg: &RangeScenarioConfig, map: &OccupancyGrid, z_short: Option<f64>) 
 pub fn build(cfg: &RangeScenarioConfig, cache_dir: &Path) -> Result<(RangeWorld, SamplerReport)> {
     if !(cfg.noise > 0.0 && cfg.noise < 1.0) {
         return Err(ScenarioError::Invalid(format!("noise level {} is not a fraction in (0, 1)", cfg.noise)));
+    }
+    if cfg.sensor == RangeSensor::Sonar && cfg.filter_likelihood_field.is_some() {
+        return Err(ScenarioError::Invalid("the sonar has no likelihood-field model; it weighs with its own".into()));
     }
     let map = load_map(&cfg.map)?;
     let route = plan_route(&map, &cfg.route).with_context(|| format!("planning a route through {}", cfg.map))?;

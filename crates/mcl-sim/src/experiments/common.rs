@@ -50,6 +50,11 @@ pub struct ExperimentArgs {
     /// default) or `known` (tracking from the true start pose)
     #[arg(long, value_parser = parse_start)]
     pub start: Option<mcl_scenarios::map_world::StartKind>,
+    /// How laser-kidnap and sonar-kidnap kidnap the robot: `failures` (odometry failures at 0.01 per metre over
+    /// 1000 steps from the true pose, scored by the time more than 2 m off; the default) or `teleport` (one teleport
+    /// to a random point of the route after step 100 of 200, from a global start)
+    #[arg(long, value_enum)]
+    pub kidnap: Option<super::kidnap::Protocol>,
     /// Discard the results of an earlier run in the output folder instead of resuming from them
     #[arg(long)]
     pub fresh: bool,

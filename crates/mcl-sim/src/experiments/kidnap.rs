@@ -21,11 +21,12 @@ use mcl_filter::{Algorithm, FilterParams, seeded_for};
 use mcl_harness::experiment::{Check, Csv, Experiment, Report, Stage, fmt};
 use mcl_harness::plot::{LineChart, Series};
 use mcl_harness::runner::{Point, Results, point_hash};
-use mcl_harness::stats::{Summary, summarize};
+use mcl_harness::stats::{Summary, per_step, percent_above, recovery_step, summarize, window_mean};
 use mcl_scenarios::ceiling::{self, CeilingScenarioConfig};
 use mcl_scenarios::landmark::LandmarkConfig;
-use mcl_scenarios::map_world::StartKind;
+use mcl_scenarios::map_world::{OdometryFailures, StartKind};
 use mcl_scenarios::range::{RangeScenarioConfig, RangeSensor};
+use mcl_sensors::LikelihoodFieldParams;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -34,6 +35,17 @@ use std::marker::PhantomData;
 const RANDOM_FRACTIONS: [f64; 6] = [0.005, 0.01, 0.02, 0.05, 0.1, 0.2];
 /// Candidate α_fast of Augmented MCL (α_slow stays at 0.001).
 const AUGMENTED_ALPHA_FAST: [f64; 4] = [0.01, 0.03, 0.1, 0.3];
+
+/// How `laser-kidnap` and `sonar-kidnap` kidnap the robot.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Protocol {
+    /// Odometry failures with probability 0.01 per metre over a long run from the true pose (the article's §6.2),
+    /// scored by the time more than 2 m off.
+    Failures,
+    /// One teleport to a random point of the route after step 100 of 200.
+    Teleport,
+}
 
 /// A world the kidnap experiments run filters in.
 pub trait KidnapWorld: Sync {
@@ -74,6 +86,9 @@ pub struct KidnapSetup {
     pub reset_log_thresholds: Vec<f64>,
     /// Seconds per step: adds a `time_s` column and puts time on the figure's axis.
     pub seconds_per_step: Option<f64>,
+    /// Odometry failures instead of one kidnapping: runs are scored (and baselines tuned) by the percentage of
+    /// steps whose error exceeds this many cm.
+    pub lost_above_cm: Option<f64>,
 }
 
 /// A filter variant: the algorithm and its tuned parameter, at the experiment's particle count.
@@ -251,11 +266,21 @@ impl<K: KidnapKind> Experiment for KidnapExperiment<K> {
     }
 
     fn report(&self, results: &Results<Variant, Curve>, out: &mut Report) -> Result<()> {
-        let curves: Vec<(Variant, Vec<Summary>)> = results.iter().map(|(v, runs)| (*v, per_step(runs))).collect();
+        let curves: Vec<(Variant, Vec<Summary>)> =
+            results.iter().map(|(v, runs)| (*v, errors_per_step(runs))).collect();
         out.csv(None, &self.csv(&curves))?;
         out.figure(None, &self.chart(&curves), (900, 600))?;
-        out.summary(&self.markdown(&curves));
-        out.checks("The article's findings, checked on these runs", &self.checks(&curves));
+        match self.setup.lost_above_cm {
+            Some(cm) => {
+                let scores: Vec<(Variant, Summary)> = results.iter().map(|(v, runs)| (*v, lost(runs, cm))).collect();
+                out.summary(&self.lost_markdown(&scores, cm));
+                out.checks("The article's findings, checked on these runs", &lost_checks(&scores));
+            }
+            None => {
+                out.summary(&self.markdown(&curves, results));
+                out.checks("The article's findings, checked on these runs", &self.checks(&curves));
+            }
+        }
         Ok(())
     }
 
@@ -264,15 +289,19 @@ impl<K: KidnapKind> Experiment for KidnapExperiment<K> {
     }
 }
 
+/// Per-step summaries of the errors of runs.
+pub fn errors_per_step(runs: &[Curve]) -> Vec<Summary> {
+    per_step(&runs.iter().map(|c| &c.errors_cm[..]).collect::<Vec<_>>())
+}
+
+/// The percentage of each run's steps with an error above `cm`, summarised over the runs.
+fn lost(runs: &[Curve], cm: f64) -> Summary {
+    summarize(&runs.iter().map(|c| percent_above(&c.errors_cm, cm)).collect::<Vec<_>>())
+}
+
 /// Tuning runs use another master seed, so they share no world with the evaluation runs.
 fn tuning_seed(seed: u64) -> u64 {
     seed ^ 0x7475_6e65_7475_6e65
-}
-
-/// Per-step summaries of runs that recorded the error after each step.
-pub fn per_step(runs: &[Curve]) -> Vec<Summary> {
-    let steps = runs.iter().map(|c| c.errors_cm.len()).min().unwrap_or(0);
-    (0..steps).map(|t| summarize(&runs.iter().map(|c| c.errors_cm[t]).collect::<Vec<f64>>())).collect()
 }
 
 impl<K: KidnapKind> KidnapExperiment<K> {
@@ -290,16 +319,21 @@ impl<K: KidnapKind> KidnapExperiment<K> {
         let (after, end) = (self.setup.kidnap_after + 1, self.setup.steps);
         let mut best: Option<(f64, f64)> = None;
         let _ = write!(self.tuning_report, "- `{}`: ", algorithm.name());
+        let unit = if self.setup.lost_above_cm.is_some() { "% of the time lost" } else { "cm" };
         for (v, runs) in results.iter() {
-            let error = window_mean(&per_step(runs), after, end);
+            let error = match self.setup.lost_above_cm {
+                Some(cm) => lost(runs, cm).mean,
+                None => window_mean(&errors_per_step(runs), after, end),
+            };
             let value = v.parameter.unwrap_or(f64::NAN);
-            let _ = write!(self.tuning_report, "{} → {error:.1} cm; ", short(value));
+            let _ = write!(self.tuning_report, "{} → {error:.2} {unit}; ", short(value));
             if best.is_none_or(|(_, b)| error < b) {
                 best = Some((value, error));
             }
         }
         let (value, error) = best.ok_or_else(|| anyhow!("no tuning candidates"))?;
-        let _ = writeln!(self.tuning_report, "chosen **{}** ({error:.1} cm over steps {after}–{end}).", short(value));
+        let _ =
+            writeln!(self.tuning_report, "chosen **{}** ({error:.2} {unit} over steps {after}–{end}).", short(value));
         self.tuned.insert(algorithm.name(), value);
         Ok(true)
     }
@@ -347,7 +381,7 @@ impl<K: KidnapKind> KidnapExperiment<K> {
                 .collect(),
             log_x: false,
             log_y: false,
-            marker_x: Some((self.setup.kidnap_after as f64 + 0.5) * dt),
+            marker_x: self.setup.lost_above_cm.is_none().then_some((self.setup.kidnap_after as f64 + 0.5) * dt),
             note: format!(
                 "mean over n = {} runs per curve; dotted line: the kidnapping; confidence intervals are in the CSV",
                 self.runs
@@ -361,7 +395,7 @@ impl<K: KidnapKind> KidnapExperiment<K> {
         [(after - 19, after), (after + 1, steps), (steps - 19, steps)]
     }
 
-    fn markdown(&self, curves: &[(Variant, Vec<Summary>)]) -> String {
+    fn markdown(&self, curves: &[(Variant, Vec<Summary>)], results: &Results<Variant, Curve>) -> String {
         let (steps, after) = (self.setup.steps, self.setup.kidnap_after);
         let mut s = String::new();
         let _ = writeln!(s, "# {}: {}\n", K::NAME, self.setup.heading);
@@ -375,15 +409,16 @@ impl<K: KidnapKind> KidnapExperiment<K> {
         let _ = writeln!(
             s,
             "| algorithm | mean error {}–{} [cm] | mean error {}–{} [cm] | mean error {}–{} [cm] | steps to get back \
-             to 1.5× the pre-kidnap level |",
+             to 1.5× the pre-kidnap level | runs within 1 m at step {after} |",
             pre.0, pre.1, post.0, post.1, end.0, end.1
         );
-        let _ = writeln!(s, "|---|---|---|---|---|");
-        for (v, c) in curves {
+        let _ = writeln!(s, "|---|---|---|---|---|---|");
+        for ((v, c), (_, runs)) in curves.iter().zip(results.iter()) {
             let back =
                 recovery_step(c, after).map_or_else(|| format!("not within {steps}"), |t| format!("{}", t - after));
             let [a, b, e] = [pre, post, end].map(|w| window_mean(c, w.0, w.1));
-            let _ = writeln!(s, "| {} | {a:.1} | {b:.1} | {e:.1} | {back} |", v.label());
+            let near = runs.iter().filter(|r| r.errors_cm.get(after - 1).is_some_and(|&e| e < 100.0)).count();
+            let _ = writeln!(s, "| {} | {a:.1} | {b:.1} | {e:.1} | {back} | {near} of {} |", v.label(), runs.len());
         }
         s
     }
@@ -419,28 +454,48 @@ impl<K: KidnapKind> KidnapExperiment<K> {
     }
 }
 
-/// Mean of the per-step means over steps `from..=to` (1-based).
-fn window_mean(curve: &[Summary], from: usize, to: usize) -> f64 {
-    let w = &curve[from - 1..to.min(curve.len())];
-    w.iter().map(|s| s.mean).sum::<f64>() / w.len() as f64
+impl<K: KidnapKind> KidnapExperiment<K> {
+    fn lost_markdown(&self, scores: &[(Variant, Summary)], cm: f64) -> String {
+        let mut s = format!(
+            "# {}: {}\n\n{} m = {}, ",
+            K::NAME,
+            self.setup.heading,
+            self.setup.description,
+            self.config.particles
+        );
+        let _ = writeln!(s, "{} runs of {} steps per algorithm.\n", self.runs, self.setup.steps);
+        if !self.tuning_report.is_empty() {
+            let _ = writeln!(s, "Tuned on separate seeds (time more than {cm:.0} cm off):\n\n{}", self.tuning_report);
+        }
+        let _ = writeln!(s, "| algorithm | time more than {cm:.0} cm off [%] | median over runs [%] |\n|---|---|---|");
+        for (v, l) in scores {
+            let _ = writeln!(s, "| {} | {:.2} ± {:.2} | {:.2} |", v.label(), l.mean, l.ci95, l.median);
+        }
+        s
+    }
 }
 
-/// First step after the kidnapping from which the mean error stays within 1.5× of its mean over the 20 steps
-/// before the kidnapping for ten steps in a row.
-fn recovery_step(curve: &[Summary], kidnap_after: usize) -> Option<usize> {
-    let level = 1.5 * window_mean(curve, kidnap_after - 19, kidnap_after);
-    let mut run = 0;
-    for (t, step) in curve.iter().enumerate().skip(kidnap_after) {
-        if step.mean <= level {
-            run += 1;
-            if run == 10 {
-                return Some(t + 1 - 9);
-            }
-        } else {
-            run = 0;
-        }
+/// Fig. 18's findings: Mixture-MCL is lost at most half as long as MCL and for less time than MCL with random
+/// samples, with 95% intervals apart.
+fn lost_checks(scores: &[(Variant, Summary)]) -> Vec<Check> {
+    let find = |a: Algorithm| scores.iter().find(|(v, _)| v.algorithm == a).map(|(_, l)| *l);
+    let Some(mix) = find(Algorithm::Mixture) else { return Vec::new() };
+    let mut checks = Vec::new();
+    if let Some(m) = find(Algorithm::Mcl) {
+        let what = "Mixture-MCL is lost at most half as long as MCL (the article: 70% less)".to_string();
+        checks.push(Check {
+            what,
+            holds: m.mean > 0.0 && mix.mean <= 0.5 * m.mean,
+            detail: format!("{:.2}% vs {:.2}%", mix.mean, m.mean),
+        });
     }
-    None
+    if let Some(r) = find(Algorithm::McLRandom) {
+        let what =
+            "Mixture-MCL is lost for less time than MCL + random samples, 95% intervals apart (the article: 32% less)";
+        let detail = format!("{:.2} ± {:.2}% vs {:.2} ± {:.2}%", mix.mean, mix.ci95, r.mean, r.ci95);
+        checks.push(Check { what: what.into(), holds: mix.mean + mix.ci95 < r.mean - r.ci95, detail });
+    }
+    checks
 }
 
 /// A parameter value for the summary: at most four decimals, without trailing zeros (the exact value is in the CSV).
@@ -498,6 +553,7 @@ impl KidnapKind for Landmark {
             // The bearing camera's likelihoods of a reading range from about e⁻⁸ when lost to e¹ when localised.
             reset_log_thresholds: vec![-8.0, -6.0, -4.0, -3.0, -2.0, -1.0, 0.0],
             seconds_per_step: None,
+            lost_above_cm: None,
         };
         Ok((setup, Box::new(scenario)))
     }
@@ -539,14 +595,36 @@ impl KidnapKind for Sonar {
 }
 
 fn map_kidnap(args: &ExperimentArgs, sensor: RangeSensor, name: &str) -> Result<(KidnapSetup, Box<dyn KidnapWorld>)> {
-    let noise = one_noise(args, name, 0.1)?;
+    let laser = sensor == RangeSensor::Laser;
+    let noise = one_noise(args, name, if laser { 0.05 } else { 0.1 })?;
     let mut cfg = RangeScenarioConfig::new(sensor, noise);
-    if let Some(map) = &args.map {
-        cfg.map = map.clone();
+    cfg.map = args.map.clone().unwrap_or_else(|| "museum".into());
+    if laser {
+        // A SICK scanner's 20 m, and the likelihood field of nav2 as the filter's model (docs/experiments.md).
+        cfg.laser_max_range = 20.0;
+        cfg.filter_likelihood_field = Some(LikelihoodFieldParams {
+            z_hit: 0.5,
+            z_rand: 0.5,
+            z_max: 0.0,
+            laser_max_range: cfg.laser_max_range,
+            max_beams: cfg.laser_beams,
+            ..LikelihoodFieldParams::default()
+        });
     }
-    let (steps, kidnap_after) = if args.quick { (80, 40) } else { (200, 100) };
+    let failures = args.kidnap.unwrap_or(Protocol::Failures) == Protocol::Failures;
+    let (steps, kidnap_after) = match (failures, args.quick) {
+        (true, quick) => (if quick { 120 } else { 1000 }, 0),
+        (false, true) => (80, 40),
+        (false, false) => (200, 100),
+    };
     cfg.run.steps = steps;
-    cfg.run.kidnap_after = Some(kidnap_after);
+    if failures {
+        cfg.run.start = StartKind::Known;
+        let f = OdometryFailures { rate_per_m: 0.01, translation_m: [1.0, 3.0], max_rotation_deg: 180.0 };
+        cfg.run.odometry_failures = Some(f);
+    } else {
+        cfg.run.kidnap_after = Some(kidnap_after);
+    }
     if let Some(start) = args.start {
         cfg.run.start = start;
     }
@@ -568,18 +646,28 @@ fn map_kidnap(args: &ExperimentArgs, sensor: RangeSensor, name: &str) -> Result<
         StartKind::Uniform => "from uniform over the free space (global localisation)",
         StartKind::Known => "from the true pose (tracking)",
     };
+    let model =
+        if laser { "the filter weighs with nav2's likelihood field (σ_hit = 20 cm)" } else { "the same model" };
+    let kidnap = if failures {
+        "its odometry fails with probability 0.01 per metre driven (a spurious 1–3 m and up to 180° that the robot \
+         did not make). The article (§6.2, Fig. 18, the Minerva laser data): Mixture-MCL is lost 70% less of the time \
+         than MCL and 32% less than MCL with random samples"
+            .to_string()
+    } else {
+        format!(
+            "after step {kidnap_after} it is teleported to a uniformly random point of its route. The article \
+             (§6.2): Mixture-MCL recovers from kidnapping faster than MCL, even with random samples"
+        )
+    };
     let setup = KidnapSetup {
         heading: "the kidnapped robot problem",
-        title: format!(
-            "Kidnapped {short_name} robot after step {kidnap_after} (map {}, {:.0}% noise)",
-            cfg.map,
-            noise * 100.0
-        ),
+        title: match failures {
+            true => format!("{short_name} robot with odometry failures (map {})", cfg.map),
+            false => format!("Kidnapped {short_name} robot after step {kidnap_after} (map {})", cfg.map),
+        },
         description: format!(
-            "A robot with {what} at {:.0}% noise (σ_hit = {:.0} cm) on a {:.0} m route through the `{}` map, \
-             starting {start} with a learned dual sampler ({:?} features, {} training scans); after step \
-             {kidnap_after} it is teleported to a uniformly random point of its route. The article (§6.2, the \
-             Minerva laser data): Mixture-MCL recovers from kidnapping faster than MCL, even with random samples.",
+            "A robot with {what} at {:.0}% noise (σ_hit = {:.0} cm; {model}) on a {:.0} m route through the `{}` map, \
+             starting {start} with a learned dual sampler ({:?} features, {} training scans); {kidnap}.",
             noise * 100.0,
             noise * 100.0,
             world.route.length(),
@@ -595,6 +683,7 @@ fn map_kidnap(args: &ExperimentArgs, sensor: RangeSensor, name: &str) -> Result<
         scenario: serde_json::to_value(&cfg)?,
         reset_log_thresholds,
         seconds_per_step: None,
+        lost_above_cm: failures.then_some(200.0),
     };
     Ok((setup, Box::new(MapKidnapWorld(world))))
 }
@@ -644,6 +733,7 @@ impl KidnapKind for Ceiling {
             // A localised filter's mean likelihood is p(o | x) ≈ 1/(σ√2π) ≈ e²; thresholds below it.
             reset_log_thresholds: vec![-4.0, -2.0, -1.0, 0.0, 0.5, 1.0, 1.5],
             seconds_per_step: Some(dt),
+            lost_above_cm: None,
         };
         Ok((setup, Box::new(MapKidnapWorld(world))))
     }

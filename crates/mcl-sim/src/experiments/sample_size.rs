@@ -6,7 +6,7 @@
 //! level every particle count and algorithm sees the same simulated worlds.
 
 use super::common::ExperimentArgs;
-use super::kidnap::{Curve, per_step};
+use super::kidnap::{Curve, errors_per_step};
 use super::labels::algorithm_label;
 use anyhow::Result;
 use mcl_filter::{Algorithm, FilterParams, seeded_for};
@@ -123,7 +123,8 @@ impl Experiment for SampleSize {
     }
 
     fn report(&self, results: &Results<SizePoint, Curve>, out: &mut Report) -> Result<()> {
-        let curves: Vec<(SizePoint, Vec<Summary>)> = results.iter().map(|(p, runs)| (*p, per_step(runs))).collect();
+        let curves: Vec<(SizePoint, Vec<Summary>)> =
+            results.iter().map(|(p, runs)| (*p, errors_per_step(runs))).collect();
         let mut csv = Csv::new(&["algorithm", "particles", "step", "runs", "mean_error_cm", "ci95_cm", "noise"]);
         for (p, curve) in &curves {
             for (t, s) in curve.iter().enumerate() {

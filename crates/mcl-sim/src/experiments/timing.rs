@@ -435,7 +435,7 @@ fn range_setup(cfg: &RangeScenarioConfig, cache: &std::path::Path, seed: u64) ->
                 .context("sonar model, on line")?,
         ),
     };
-    let online = RangeModel { model, geometry: world.sensor.geometry };
+    let online = RangeModel { model, field: None, geometry: world.sensor.geometry };
     let motion = odometry_model(cfg.run.odometry_alphas)?;
     Ok(RangeSetup { world, run, online, motion, start: cfg.run.start })
 }
