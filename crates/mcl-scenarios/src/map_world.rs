@@ -184,22 +184,26 @@ where
 {
     /// Simulates one run's world from its own stream.
     pub fn simulate(&self, rng: &mut Rng) -> Result<RunWorld<S::Reading>> {
+        self.simulate_run(&self.run, rng)
+    }
+
+    fn simulate_run(&self, run: &RunConfig, rng: &mut Rng) -> Result<RunWorld<S::Reading>> {
         let lap = self.route.length();
         let s0 = rng.random::<f64>() * lap;
         let mut robot = Robot::new(
             self.route.clone(),
             s0,
-            self.run.step_length,
-            odometry_model(self.run.control_alphas)?,
-            odometry_model(self.run.odometry_alphas)?,
+            run.step_length,
+            odometry_model(run.control_alphas)?,
+            odometry_model(run.odometry_alphas)?,
         );
         let mut world = RunWorld { truth: vec![robot.truth()], odometry: Vec::new(), readings: Vec::new() };
-        for t in 0..self.run.steps {
-            if self.run.kidnap_after == Some(t) {
+        for t in 0..run.steps {
+            if run.kidnap_after == Some(t) {
                 robot.kidnap_to(rng.random::<f64>() * lap);
             }
             let mut odom = robot.step(rng);
-            if let Some((after, [x, y, theta])) = self.run.odometry_jump
+            if let Some((after, [x, y, theta])) = run.odometry_jump
                 && after == t
             {
                 // The odometry reports a motion that did not happen; later readings continue from the jumped pose.
@@ -207,7 +211,7 @@ where
                 robot.set_odometry_pose(odom.to);
             }
             let driven = odom.relative().x.hypot(odom.relative().y);
-            if let Some(jump) = self.run.odometry_failures.and_then(|f| f.draw(driven, rng)) {
+            if let Some(jump) = run.odometry_failures.and_then(|f| f.draw(driven, rng)) {
                 odom.to = odom.to.compose(&jump);
                 robot.set_odometry_pose(odom.to);
             }
@@ -219,8 +223,8 @@ where
     }
 
     /// The median over steps of the log mean likelihood `ln((1/m) Σ p(o | xᵢ))` of a tracking MCL filter (started
-    /// at the truth) over `runs` simulated runs: the likelihood scale of this sensor when localised, from which the
-    /// thresholds of sensor resetting are set.
+    /// at the truth) over `runs` simulated runs without kidnapping, odometry jumps or failures: the likelihood scale
+    /// of this sensor when localised, from which the thresholds of sensor resetting are set.
     pub fn localised_log_likelihood(&self, runs: u64, seed: u64) -> Result<f64> {
         let params = FilterParams { algorithm: mcl_filter::Algorithm::Mcl, particles: 500, ..Default::default() };
         let config = params.validate().context("pilot filter parameters")?;
@@ -228,7 +232,9 @@ where
         let ctx = StepContext::new(&motion, &self.sensor, &self.uniform, self.root);
         let mut values = Vec::new();
         for r in 0..runs {
-            let world = self.simulate(&mut mcl_filter::seeded_for(seed, 0x70696c6f74, r))?;
+            let quiet =
+                RunConfig { kidnap_after: None, odometry_jump: None, odometry_failures: None, ..self.run.clone() };
+            let world = self.simulate_run(&quiet, &mut mcl_filter::seeded_for(seed, 0x70696c6f74, r))?;
             let mut filter = ParticleFilter::with_rng(config.clone(), mcl_filter::seeded_for(seed, 0x6d636c, r));
             filter.init_gaussian(world.truth[0], 0.1, 3f64.to_radians()).context("pilot initial pose")?;
             for t in 0..world.readings.len() {

@@ -142,7 +142,7 @@ fn sample_size_quick_shows_mcl_needing_many_samples_at_low_noise() {
 #[test]
 fn laser_kidnap_quick_tracks_from_a_known_start_and_the_kidnap_costs_accuracy() {
     let dir = out_dir("laser-kidnap");
-    run_quick_with("laser-kidnap", &dir, &["--start", "known"]);
+    run_quick_with("laser-kidnap", &dir, &["--kidnap", "teleport", "--start", "known"]);
     let rows =
         check_files("laser-kidnap", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "parameter"]);
     for alg in KIDNAP_ALGORITHMS {
@@ -155,17 +155,43 @@ fn laser_kidnap_quick_tracks_from_a_known_start_and_the_kidnap_costs_accuracy() 
     assert!(step_window(&rows, "mcl", 41, 80) > 3.0 * before);
 }
 
+/// The percentages of the time lost in a failures run's summary table, by algorithm label.
+fn time_lost(dir: &Path) -> Vec<(String, f64)> {
+    let summary = std::fs::read_to_string(dir.join("summary.md")).expect("summary.md");
+    let header = summary.lines().position(|l| l.starts_with("| algorithm | time more than 200 cm off")).expect("table");
+    let rows = summary.lines().skip(header + 2).take_while(|l| l.starts_with("| "));
+    let cell = |l: &str, k: usize| l.split('|').nth(k).unwrap().trim().to_string();
+    rows.map(|l| (cell(l, 1), cell(l, 2).split(' ').next().unwrap().parse().unwrap())).collect()
+}
+
+#[test]
+fn laser_kidnap_quick_with_odometry_failures_scores_the_time_lost() {
+    let dir = out_dir("laser-kidnap-failures");
+    run_quick("laser-kidnap", &dir);
+    let rows =
+        check_files("laser-kidnap", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "parameter"]);
+    for alg in KIDNAP_ALGORITHMS {
+        step_window(&rows, alg, 1, 120);
+    }
+    // The runs start at the true pose, and MCL with nav2's likelihood field tracks it at first.
+    assert!(step_window(&rows, "mcl", 1, 10) < 50.0);
+    let lost = time_lost(&dir);
+    assert_eq!(lost.len(), KIDNAP_ALGORITHMS.len(), "{lost:?}");
+    assert!(lost.iter().all(|(_, p)| (0.0..=100.0).contains(p)), "{lost:?}");
+}
+
 #[test]
 fn sonar_kidnap_quick_writes_every_algorithm_and_step() {
     let dir = out_dir("sonar-kidnap");
-    run_quick_with("sonar-kidnap", &dir, &["--start", "known"]);
+    run_quick("sonar-kidnap", &dir);
     let rows =
         check_files("sonar-kidnap", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "parameter"]);
     for alg in KIDNAP_ALGORITHMS {
-        step_window(&rows, alg, 1, 80);
+        step_window(&rows, alg, 1, 120);
     }
     // 12 sonars are enough to track from the true start for the first steps.
     assert!(step_window(&rows, "mcl", 1, 10) < 100.0);
+    assert_eq!(time_lost(&dir).len(), KIDNAP_ALGORITHMS.len());
 }
 
 #[test]
