@@ -30,7 +30,9 @@ pub enum ExperimentName {
     Kidnap,
     /// Figs. 5 and 7(b): error against the number of steps and against the number of samples.
     SampleSize,
-    /// §6.2 in simulation: a laser robot with learned dual samplers in a map, global localisation then kidnapping.
+    /// §6.2 and Fig. 18 in simulation: a laser robot in the museum with a learned dual sampler, odometry failures at
+    /// 0.01 per metre scored by the time more than 2 m off (or, with --kidnap teleport, global localisation and one
+    /// teleport).
     LaserKidnap,
     /// The same with a sonar ring.
     SonarKidnap,
