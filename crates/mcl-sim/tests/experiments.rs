@@ -253,7 +253,9 @@ fn timing_quick_measures_every_configuration() {
     );
     // Times are measurements (never compared in a test); the experiment must measure every combination.
     for alg in ["mcl", "mixture"] {
-        for (sensor, raycast) in [("bearing", "none"), ("laser", "table"), ("laser", "online"), ("sonar", "table")] {
+        for (sensor, raycast) in
+            [("bearing", "none"), ("laser", "table"), ("laser", "online"), ("laser", "compressed"), ("sonar", "table")]
+        {
             for threads in ["1", "2"] {
                 let row = rows
                     .iter()

@@ -91,6 +91,8 @@ pub enum Raycast {
     Online,
     /// Read from the precomputed range table.
     Table,
+    /// Read from the compressed range table (laser only).
+    Compressed,
 }
 
 impl Sensor {
@@ -109,6 +111,7 @@ impl Raycast {
             Raycast::None => "none",
             Raycast::Online => "online",
             Raycast::Table => "table",
+            Raycast::Compressed => "compressed",
         }
     }
 }
@@ -128,6 +131,7 @@ impl SensorCase {
             Raycast::None => "landmarks (bearing camera)".to_string(),
             Raycast::Table => format!("{} (range table)", self.sensor.name()),
             Raycast::Online => format!("{} (on line)", self.sensor.name()),
+            Raycast::Compressed => format!("{} (compressed table)", self.sensor.name()),
         }
     }
 }
@@ -260,6 +264,8 @@ struct RangeSetup {
     world: RangeWorld,
     run: RunWorld<RangeScan>,
     online: RangeModel,
+    /// The laser's model on the compressed range table (the sonar has none).
+    compressed: Option<RangeModel>,
     motion: OdometryModel,
     start: StartKind,
 }
@@ -436,8 +442,17 @@ fn range_setup(cfg: &RangeScenarioConfig, cache: &std::path::Path, seed: u64) ->
         ),
     };
     let online = RangeModel { model, field: None, geometry: world.sensor.geometry };
+    let compressed = match &world.sensor.model {
+        Either::Left(model) => {
+            let backend = RaycastBackend::CompressedTable { angle_bins: cfg.table_bins };
+            let m = mcl_sensors::BeamModelParams { backend, ..*model.params() }.validate(&world.map);
+            let model = Either::Left(m.context("laser model, compressed table")?);
+            Some(RangeModel { model, field: None, geometry: online.geometry })
+        }
+        Either::Right(_) => None,
+    };
     let motion = odometry_model(cfg.run.odometry_alphas)?;
-    Ok(RangeSetup { world, run, online, motion, start: cfg.run.start })
+    Ok(RangeSetup { world, run, online, compressed, motion, start: cfg.run.start })
 }
 
 /// The models a scenario's filters share (the sensor varies by case).
@@ -478,11 +493,14 @@ impl Timing {
         };
         let table = (SensorCase { sensor, raycast: Raycast::Table }, &w.sensor);
         let on_line = (SensorCase { sensor, raycast: Raycast::Online }, &setup.online);
-        let cases: Vec<_> = if m <= ONLINE_MAX_PARTICLES || self.config.fixed_updates.is_some() {
+        let mut cases: Vec<_> = if m <= ONLINE_MAX_PARTICLES || self.config.fixed_updates.is_some() {
             vec![table, on_line]
         } else {
             vec![table]
         };
+        if let Some(c) = &setup.compressed {
+            cases.push((SensorCase { sensor, raycast: Raycast::Compressed }, c));
+        }
         let run = (setup.run.odometry.as_slice(), setup.run.readings.as_slice());
         self.measure(&models, &cases, run, &init, m)
     }
@@ -777,6 +795,18 @@ fn checks(rows: &[Row]) -> Vec<Check> {
                 ),
             });
         }
+    }
+    let compressed =
+        find(rows, Algorithm::Mcl, SensorCase { sensor: Sensor::Laser, raycast: Raycast::Compressed }, 1000, 1);
+    let tab = find(rows, Algorithm::Mcl, SensorCase { sensor: Sensor::Laser, raycast: Raycast::Table }, 1000, 1);
+    if let (Some(c), Some(tab)) = (compressed, tab) {
+        let ratio = c.correct_us / tab.correct_us;
+        checks.push(Check {
+            what: "laser: the compressed range table at most 2× the full table's time (correction, MCL, m = 1000)"
+                .into(),
+            holds: ratio <= 2.0,
+            detail: format!("correction {:.0} vs {:.0} µs, {ratio:.2}×", c.correct_us, tab.correct_us),
+        });
     }
     for &case in &cases {
         for alg in distinct(rows, |r| r.algorithm) {
