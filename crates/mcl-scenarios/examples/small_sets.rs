@@ -16,7 +16,7 @@
 
 use mcl_filter::{Algorithm, DualWeighting, FilterParams, ParticleSet, seeded_for, wrap_angle};
 use mcl_geometry::Pose2;
-use mcl_scenarios::landmark::LandmarkConfig;
+use mcl_scenarios::landmark::{LandmarkConfig, mean_position};
 
 const STEPS: [usize; 4] = [10, 25, 50, 100];
 
@@ -40,20 +40,9 @@ fn near(p: &Pose2, truth: &Pose2) -> bool {
 
 /// The weighted mean position of the first `n` particles.
 fn mean_of(set: &ParticleSet, n: usize) -> Option<mcl_geometry::Point2> {
-    let lw = &set.log_weights()[..n];
-    let max = lw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if !max.is_finite() {
-        return None;
-    }
-    let poses = set.poses();
-    let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
-    for ((&l, &x), &y) in lw.iter().zip(poses.x).zip(poses.y) {
-        let w = (l - max).exp();
-        sw += w;
-        sx += w * x;
-        sy += w * y;
-    }
-    Some(mcl_geometry::Point2::new(sx / sw, sy / sw))
+    let mut first = ParticleSet::from_poses(&(0..n).map(|i| set.pose(i)).collect::<Vec<_>>());
+    first.log_weights_mut().copy_from_slice(&set.log_weights()[..n]);
+    mean_position(&first)
 }
 
 fn quantile(v: &mut [f64], q: f64) -> f64 {

@@ -182,11 +182,7 @@ fn models(cfg: &RangeScenarioConfig, map: &OccupancyGrid, z_short: Option<f64>) 
             }
             let geometry = ScanGeometry::front_180(cfg.laser_beams);
             let fp = beam_model_fingerprint(&p, &geometry);
-            let field = match &cfg.filter_likelihood_field {
-                Some(f) => Some(f.validate(map).context("the filter's likelihood field")?),
-                None => None,
-            };
-            Ok((RangeModel { model: Either::Left(p.validate(map).context("laser model")?), field, geometry }, fp))
+            Ok((RangeModel { model: Either::Left(p.validate(map).context("laser model")?), field: None, geometry }, fp))
         }
         RangeSensor::Sonar => {
             let mut p = SonarParams::at_noise_level(cfg.noise);
@@ -211,7 +207,7 @@ pub fn build(cfg: &RangeScenarioConfig, cache_dir: &Path) -> Result<(RangeWorld,
     }
     let map = load_map(&cfg.map)?;
     let route = plan_route(&map, &cfg.route).with_context(|| format!("planning a route through {}", cfg.map))?;
-    let (sensor, sensor_fp) = models(cfg, &map, None)?;
+    let (mut sensor, sensor_fp) = models(cfg, &map, None)?;
     let simulated = match cfg.simulated_z_short {
         Some(z) if cfg.sensor == RangeSensor::Laser => Some(models(cfg, &map, Some(z))?.0),
         _ => None,
@@ -221,6 +217,10 @@ pub fn build(cfg: &RangeScenarioConfig, cache_dir: &Path) -> Result<(RangeWorld,
     let uniform = FreeSpaceUniform::new(&map).context("uniform proposal over the free space")?;
     let root = pose_bounds(&map);
     let sim_model = Arc::new(simulated.unwrap_or(models(cfg, &map, None)?.0));
+    // The filter's own laser model, when it is not the sensor's (the sampler above learns the sensor's scans).
+    if let Some(f) = &cfg.filter_likelihood_field {
+        sensor.field = Some(f.validate(&map).context("the filter's likelihood field")?);
+    }
     let simulate_reading: ReadingSimulator<RangeScan> = Box::new(move |x, rng| sim_model.simulate(x, rng));
     Ok((MapWorld { map, route, run: cfg.run.clone(), sensor, dual, uniform, root, simulate_reading }, report))
 }

@@ -395,16 +395,22 @@ impl<K: KidnapKind> KidnapExperiment<K> {
         [(after - 19, after), (after + 1, steps), (steps - 19, steps)]
     }
 
-    fn markdown(&self, curves: &[(Variant, Vec<Summary>)], results: &Results<Variant, Curve>) -> String {
-        let (steps, after) = (self.setup.steps, self.setup.kidnap_after);
+    /// The summary's heading, description and tuning report; `score` says what the tuning minimised.
+    fn preamble(&self, score: &str) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "# {}: {}\n", K::NAME, self.setup.heading);
-        let m = self.config.particles;
+        let (m, steps) = (self.config.particles, self.setup.steps);
         let _ = writeln!(s, "{} m = {m}, {} runs of {steps} steps per algorithm.\n", self.setup.description, self.runs);
         if !self.tuning_report.is_empty() {
-            let _ = writeln!(s, "Tuned on separate seeds (mean error over steps {}–{steps}):\n", after + 1);
+            let _ = writeln!(s, "Tuned on separate seeds ({score}):\n");
             let _ = writeln!(s, "{}", self.tuning_report);
         }
+        s
+    }
+
+    fn markdown(&self, curves: &[(Variant, Vec<Summary>)], results: &Results<Variant, Curve>) -> String {
+        let (steps, after) = (self.setup.steps, self.setup.kidnap_after);
+        let mut s = self.preamble(&format!("mean error over steps {}–{steps}", after + 1));
         let [pre, post, end] = self.windows();
         let _ = writeln!(
             s,
@@ -452,21 +458,9 @@ impl<K: KidnapKind> KidnapExperiment<K> {
         }
         checks
     }
-}
 
-impl<K: KidnapKind> KidnapExperiment<K> {
     fn lost_markdown(&self, scores: &[(Variant, Summary)], cm: f64) -> String {
-        let mut s = format!(
-            "# {}: {}\n\n{} m = {}, ",
-            K::NAME,
-            self.setup.heading,
-            self.setup.description,
-            self.config.particles
-        );
-        let _ = writeln!(s, "{} runs of {} steps per algorithm.\n", self.runs, self.setup.steps);
-        if !self.tuning_report.is_empty() {
-            let _ = writeln!(s, "Tuned on separate seeds (time more than {cm:.0} cm off):\n\n{}", self.tuning_report);
-        }
+        let mut s = self.preamble(&format!("time more than {cm:.0} cm off"));
         let _ = writeln!(s, "| algorithm | time more than {cm:.0} cm off [%] | median over runs [%] |\n|---|---|---|");
         for (v, l) in scores {
             let _ = writeln!(s, "| {} | {:.2} ± {:.2} | {:.2} |", v.label(), l.mean, l.ci95, l.median);
@@ -602,14 +596,10 @@ fn map_kidnap(args: &ExperimentArgs, sensor: RangeSensor, name: &str) -> Result<
     if laser {
         // A SICK scanner's 20 m, and the likelihood field of nav2 as the filter's model (docs/experiments.md).
         cfg.laser_max_range = 20.0;
-        cfg.filter_likelihood_field = Some(LikelihoodFieldParams {
-            z_hit: 0.5,
-            z_rand: 0.5,
-            z_max: 0.0,
-            laser_max_range: cfg.laser_max_range,
-            max_beams: cfg.laser_beams,
-            ..LikelihoodFieldParams::default()
-        });
+        // nav2's own parameter file sets a 100 m range; the scenario's scanner reaches 20 m.
+        let nav2 = mcl_localizer::params::LocalizationParams::default().likelihood_field(cfg.laser_max_range);
+        let (laser_max_range, max_beams) = (cfg.laser_max_range, cfg.laser_beams);
+        cfg.filter_likelihood_field = Some(LikelihoodFieldParams { laser_max_range, max_beams, ..nav2 });
     }
     let failures = args.kidnap.unwrap_or(Protocol::Failures) == Protocol::Failures;
     let (steps, kidnap_after) = match (failures, args.quick) {

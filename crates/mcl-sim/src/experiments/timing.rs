@@ -429,30 +429,27 @@ fn range_setup(cfg: &RangeScenarioConfig, cache: &std::path::Path, seed: u64) ->
     };
     let world = super::common::range_world(cfg, cache)?;
     let run = world.simulate(&mut seeded_for(seed, point_hash(&format!("timing/{name}/world")), 0))?;
-    let model = match &world.sensor.model {
-        Either::Left(model) => Either::Left(
-            mcl_sensors::BeamModelParams { backend: RaycastBackend::Online, ..*model.params() }
-                .validate(&world.map)
-                .context("laser model, on line")?,
-        ),
-        Either::Right(model) => Either::Right(
-            mcl_sensors::SonarParams { backend: RaycastBackend::Online, ..*model.params() }
-                .validate(&world.map)
-                .context("sonar model, on line")?,
-        ),
-    };
-    let online = RangeModel { model, field: None, geometry: world.sensor.geometry };
-    let compressed = match &world.sensor.model {
-        Either::Left(model) => {
-            let backend = RaycastBackend::CompressedTable { angle_bins: cfg.table_bins };
-            let m = mcl_sensors::BeamModelParams { backend, ..*model.params() }.validate(&world.map);
-            let model = Either::Left(m.context("laser model, compressed table")?);
-            Some(RangeModel { model, field: None, geometry: online.geometry })
-        }
-        Either::Right(_) => None,
-    };
+    let online = on_backend(&world, RaycastBackend::Online)?;
+    // The sonar has no compressed table.
+    let compressed = (cfg.sensor == RangeSensor::Laser)
+        .then(|| on_backend(&world, RaycastBackend::CompressedTable { angle_bins: cfg.table_bins }))
+        .transpose()?;
     let motion = odometry_model(cfg.run.odometry_alphas)?;
     Ok(RangeSetup { world, run, online, compressed, motion, start: cfg.run.start })
+}
+
+/// The world's sensor model on another ray-casting back-end.
+fn on_backend(world: &RangeWorld, backend: RaycastBackend) -> Result<RangeModel> {
+    let what = || format!("sensor model, back-end {backend:?}");
+    let model = match &world.sensor.model {
+        Either::Left(m) => Either::Left(
+            mcl_sensors::BeamModelParams { backend, ..*m.params() }.validate(&world.map).with_context(what)?,
+        ),
+        Either::Right(m) => {
+            Either::Right(mcl_sensors::SonarParams { backend, ..*m.params() }.validate(&world.map).with_context(what)?)
+        }
+    };
+    Ok(RangeModel { model, field: None, geometry: world.sensor.geometry })
 }
 
 /// The models a scenario's filters share (the sensor varies by case).
