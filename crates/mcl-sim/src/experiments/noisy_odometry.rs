@@ -22,7 +22,7 @@ use mcl_harness::stats::{Summary, summarize};
 use mcl_localizer::dual::{DualTraining, RealDual};
 use mcl_localizer::inputs::read_log;
 use mcl_localizer::laser::ScanConversion;
-use mcl_localizer::localize::{Init, Localizer, OdometryErrors, RunOptions};
+use mcl_localizer::localize::{Init, Localizer, OdometryErrors, RunObserver, RunOptions};
 use mcl_localizer::mapping::{MappingConfig, MappingReport, build_map};
 use mcl_logs::{ErrorStats, Log, fraction_of_time_within, longest_time_beyond, read_join_file};
 use mcl_scenarios::odometry_noise::OdometryNoise;
@@ -233,44 +233,7 @@ impl Experiment for NoisyOdometry {
     }
 
     fn run(&self, point: &NoisyPoint, r: u64) -> Result<Record> {
-        let p = &point.real;
-        let c = self.data.get(&p.dataset).ok_or_else(|| anyhow!("dataset `{}` is not loaded", p.dataset))?;
-        let odometry = noisy_odometry(c, &self.config.noise, self.config.seed, &p.dataset, r)?;
-        let log = c.log.with_scan_odometry(&odometry);
-        let mut params = experiment_params(p.algorithm, p.particles, self.config.training_scans);
-        if p.dataset == "csail-dense" {
-            // An update at every scan.
-            (params.update_min_d, params.update_min_a) = (0.0, 0.0);
-        }
-        let errors = point.kidnap.then(|| OdometryErrors {
-            seed: stream(self.config.seed, "errors", &p.dataset, r).next_u64(),
-            ..self.config.odometry_errors
-        });
-        let options = RunOptions {
-            init: Init::Known(c.truth[0]),
-            seed: seeded_for(self.config.seed, point_hash(&point.key()), r).next_u64(),
-            start_time: None,
-            odometry_errors: errors,
-        };
-        let max_range = c.log.scans().next().map_or(0.0, |s| s.max_range);
-        let localizer = Localizer::new(&params, &self.maps[&c.map].0, max_range).map_err(|e| anyhow!("{e}"))?;
-        let out = localizer.run(&log, self.duals.get(&c.map), &options, &mut ())?;
-        let est = &out.trajectory.points;
-        ensure!(est.len() == c.truth.len(), "{}: {} estimates for {} scans", p.dataset, est.len(), c.truth.len());
-        let e: Vec<f64> = est.iter().zip(&c.truth).map(|(x, t)| x.pose.distance(t)).collect();
-        let stats = ErrorStats::of(&e);
-        let odometry_errors: Vec<f64> = odometry.iter().zip(&c.truth).map(|(o, t)| o.distance(t)).collect();
-        Ok(Record {
-            ate_rmse_m: stats.rmse,
-            max_error_m: stats.max,
-            longest_over_1m_s: longest_time_beyond(&c.times, &e, 1.0)?,
-            pct_over_2m: 100.0 * (1.0 - fraction_of_time_within(&c.times, &e, 2.0)?),
-            injected: out.injected.len(),
-            dual_dominated: out.n_dual_dominated,
-            min_ess: out.min_ess.ok_or_else(|| anyhow!("{}: no filter update", p.dataset))?,
-            odometry_rmse_m: ErrorStats::of(&odometry_errors).rmse,
-            errors: if r == 0 { c.times.iter().zip(&e).map(|(t, e)| (t - c.times[0], *e)).collect() } else { vec![] },
-        })
+        self.replay(point, r, &mut ())
     }
 
     fn report(&self, results: &Results<NoisyPoint, Record>, out: &mut Report) -> Result<()> {
@@ -389,6 +352,54 @@ fn checks(rows: &[Row]) -> Vec<Check> {
 }
 
 impl NoisyOdometry {
+    /// Run `r` of `point`, as the experiment runs it, telling `observer` about every filter update (the
+    /// `excursion` example prints the updates around a run's largest error).
+    pub fn replay(&self, point: &NoisyPoint, r: u64, observer: &mut dyn RunObserver) -> Result<Record> {
+        let p = &point.real;
+        let c = self.data.get(&p.dataset).ok_or_else(|| anyhow!("dataset `{}` is not loaded", p.dataset))?;
+        let odometry = noisy_odometry(c, &self.config.noise, self.config.seed, &p.dataset, r)?;
+        let log = c.log.with_scan_odometry(&odometry);
+        let mut params = experiment_params(p.algorithm, p.particles, self.config.training_scans);
+        if p.dataset == "csail-dense" {
+            // An update at every scan.
+            (params.update_min_d, params.update_min_a) = (0.0, 0.0);
+        }
+        let errors = point.kidnap.then(|| OdometryErrors {
+            seed: stream(self.config.seed, "errors", &p.dataset, r).next_u64(),
+            ..self.config.odometry_errors
+        });
+        let options = RunOptions {
+            init: Init::Known(c.truth[0]),
+            seed: seeded_for(self.config.seed, point_hash(&point.key()), r).next_u64(),
+            start_time: None,
+            odometry_errors: errors,
+        };
+        let max_range = c.log.scans().next().map_or(0.0, |s| s.max_range);
+        let localizer = Localizer::new(&params, &self.maps[&c.map].0, max_range).map_err(|e| anyhow!("{e}"))?;
+        let out = localizer.run(&log, self.duals.get(&c.map), &options, observer)?;
+        let est = &out.trajectory.points;
+        ensure!(est.len() == c.truth.len(), "{}: {} estimates for {} scans", p.dataset, est.len(), c.truth.len());
+        let e: Vec<f64> = est.iter().zip(&c.truth).map(|(x, t)| x.pose.distance(t)).collect();
+        let stats = ErrorStats::of(&e);
+        let odometry_errors: Vec<f64> = odometry.iter().zip(&c.truth).map(|(o, t)| o.distance(t)).collect();
+        Ok(Record {
+            ate_rmse_m: stats.rmse,
+            max_error_m: stats.max,
+            longest_over_1m_s: longest_time_beyond(&c.times, &e, 1.0)?,
+            pct_over_2m: 100.0 * (1.0 - fraction_of_time_within(&c.times, &e, 2.0)?),
+            injected: out.injected.len(),
+            dual_dominated: out.n_dual_dominated,
+            min_ess: out.min_ess.ok_or_else(|| anyhow!("{}: no filter update", p.dataset))?,
+            odometry_rmse_m: ErrorStats::of(&odometry_errors).rmse,
+            errors: if r == 0 { c.times.iter().zip(&e).map(|(t, e)| (t - c.times[0], *e)).collect() } else { vec![] },
+        })
+    }
+
+    /// The true pose and the time of every scan of `dataset`.
+    pub fn truth(&self, dataset: &str) -> Option<(&[Pose2], &[f64])> {
+        self.data.get(dataset).map(|c| (&c.truth[..], &c.times[..]))
+    }
+
     /// The tracking error of run 0 against time on the dense log (CSAIL when it is not run).
     fn chart(&self, results: &Results<NoisyPoint, Record>) -> LineChart {
         let dataset = if self.data.contains_key("csail-dense") { "csail-dense" } else { "csail" };
