@@ -8,27 +8,22 @@ fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(name)
 }
 
-/// A folder of its own under the system's temporary folder, removed when dropped.
-struct Scratch(PathBuf);
+/// A folder of its own under the system's temporary folder, removed when dropped (also when the test fails).
+struct Scratch(tempfile::TempDir);
 
 impl Scratch {
     fn new(tag: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("mcl-bags-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        Self(p)
+        Self(tempfile::Builder::new().prefix(&format!("mcl-bags-{tag}-")).tempdir().unwrap())
+    }
+
+    fn path(&self) -> &Path {
+        self.0.path()
     }
 
     fn file(&self, name: &str, bytes: &[u8]) -> PathBuf {
-        let p = self.0.join(name);
+        let p = self.path().join(name);
         std::fs::write(&p, bytes).unwrap();
         p
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 
@@ -78,7 +73,7 @@ fn truncated_bags_are_errors() {
 #[test]
 fn a_truncated_storage_file_in_a_folder_is_an_error() {
     let scratch = Scratch::new("folder-cut");
-    let folder = scratch.0.join("bag");
+    let folder = scratch.path().join("bag");
     std::fs::create_dir(&folder).unwrap();
     let src = fixture("intel-first300-ros2-mcap");
     std::fs::copy(src.join("metadata.yaml"), folder.join("metadata.yaml")).unwrap();
@@ -123,7 +118,7 @@ fn flipped_bytes_never_panic_through() {
 /// A copy of the Intel SQLite bag whose message `id` has `edit` applied to its payload.
 fn edited_sqlite(scratch: &Scratch, id: i64, edit: impl FnOnce(&mut Vec<u8>)) -> PathBuf {
     let src = fixture("intel-first300-ros2-sqlite/intel-first300-ros2-sqlite.db3");
-    let path = scratch.0.join(format!("edited-{id}.db3"));
+    let path = scratch.path().join(format!("edited-{id}.db3"));
     std::fs::copy(src, &path).unwrap();
     let db = rusqlite::Connection::open(&path).unwrap();
     let mut data: Vec<u8> = db.query_row("SELECT data FROM messages WHERE id = ?1", [id], |r| r.get(0)).unwrap();
@@ -213,7 +208,7 @@ fn files_of_other_kinds_are_named() {
     assert!(read_no_panic(&gz, "gzip").unwrap_err().to_string().contains("gzip-compressed"));
     let old = scratch.file("old.bag", b"#ROSBAG V1.2\n\0\0\0\0");
     assert!(read_no_panic(&old, "an old bag").unwrap_err().to_string().contains("only V2.0 is read"));
-    let sqlite = scratch.0.join("other.db3");
+    let sqlite = scratch.path().join("other.db3");
     rusqlite::Connection::open(&sqlite).unwrap().execute_batch("CREATE TABLE t(x); INSERT INTO t VALUES (1);").unwrap();
     let err = read_no_panic(&sqlite, "an SQLite database of another kind").unwrap_err();
     assert!(err.to_string().contains("an SQLite database without rosbag2's tables"), "{err}");
@@ -226,33 +221,33 @@ fn files_of_other_kinds_are_named() {
 #[test]
 fn folders_that_are_not_rosbag2_bags() {
     let scratch = Scratch::new("folders");
-    let plain = scratch.0.join("plain");
+    let plain = scratch.path().join("plain");
     std::fs::create_dir(&plain).unwrap();
     std::fs::write(plain.join("x.mcap"), b"\x89MCAP0\r\n").unwrap();
     let err = read_no_panic(&plain, "a folder without metadata.yaml").unwrap_err();
     assert!(err.to_string().ends_with("plain: a folder without metadata.yaml, so not a rosbag2 bag"), "{err}");
     assert!(matches!(err.kind, BagErrorKind::BadFolder(_)));
 
-    let no_storage = scratch.0.join("no-storage");
+    let no_storage = scratch.path().join("no-storage");
     std::fs::create_dir(&no_storage).unwrap();
     std::fs::write(no_storage.join("metadata.yaml"), "rosbag2_bagfile_information:\n  version: 9\n").unwrap();
     let err = read_no_panic(&no_storage, "a folder without storage").unwrap_err();
     assert!(err.to_string().contains("without .mcap or .db3 files"), "{err}");
 
-    let compressed = scratch.0.join("compressed");
+    let compressed = scratch.path().join("compressed");
     std::fs::create_dir(&compressed).unwrap();
     std::fs::write(compressed.join("metadata.yaml"), "rosbag2_bagfile_information:\n  compression_mode: FILE\n")
         .unwrap();
     let err = read_no_panic(&compressed, "a compressed bag").unwrap_err();
     assert!(err.to_string().contains("unsupported: rosbag2 compression mode `FILE`"), "{err}");
 
-    let fake = scratch.0.join("fake");
+    let fake = scratch.path().join("fake");
     std::fs::create_dir(&fake).unwrap();
     std::fs::write(fake.join("metadata.yaml"), "rosbag2_bagfile_information:\n").unwrap();
     std::fs::write(fake.join("fake_0.db3"), "not a database\n").unwrap();
     let err = read_no_panic(&fake, "a storage file that is text").unwrap_err();
     assert!(err.to_string().contains("fake_0.db3: not a ROS bag"), "{err}");
 
-    let missing = scratch.0.join("missing.bag");
+    let missing = scratch.path().join("missing.bag");
     assert!(matches!(read_no_panic(&missing, "a missing file").unwrap_err().kind, BagErrorKind::Io(_)));
 }

@@ -7,7 +7,7 @@ use mcl_geometry::Pose2;
 use mcl_geometry::pose::angle_diff;
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
-use std::path::PathBuf;
+use tempfile::TempPath;
 
 /// Serializes messages field by field, in CDR (little endian) or ROS 1.
 struct Ser {
@@ -103,10 +103,16 @@ fn tf(cdr: bool, t: f64, transforms: &[(&str, &str, [f64; 3], [f64; 4])]) -> Vec
     s.buf
 }
 
-/// Writes an MCAP file of `(topic, type, encoding, payload)` messages, in that order; returns its path.
-fn write_mcap(tag: &str, messages: &[(&str, &str, &str, Vec<u8>)]) -> PathBuf {
-    let path = std::env::temp_dir().join(format!("mcl-bags-synthetic-{tag}-{}.mcap", std::process::id()));
-    let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+/// Writes an MCAP file of `(topic, type, encoding, payload)` messages, in that order, under the system's temporary
+/// folder; returns its path, which removes the file when dropped (also when the test fails).
+fn write_mcap(tag: &str, messages: &[(&str, &str, &str, Vec<u8>)]) -> TempPath {
+    let (file, path) = tempfile::Builder::new()
+        .prefix(&format!("mcl-bags-synthetic-{tag}-"))
+        .suffix(".mcap")
+        .tempfile()
+        .unwrap()
+        .into_parts();
+    let file = std::io::BufWriter::new(file);
     let mut w = mcap::Writer::new(file).unwrap();
     let mut channels: BTreeMap<String, u16> = BTreeMap::new();
     for (seq, (topic, type_name, encoding, data)) in messages.iter().enumerate() {
@@ -157,7 +163,7 @@ fn odometry_is_interpolated_and_scans_outside_it_are_dropped() {
         ],
     );
     let log = read_bag(&path, &BagConfig::default()).unwrap();
-    std::fs::remove_file(&path).unwrap();
+    path.close().unwrap();
     let scans: Vec<_> = log.scans().collect();
     assert_eq!(scans.len(), 1);
     let s = scans[0];
@@ -204,7 +210,7 @@ fn odometry_from_a_tf_chain_and_a_composed_mounting() {
         ],
     );
     let log = read_bag(&path, &BagConfig::default()).unwrap();
-    std::fs::remove_file(&path).unwrap();
+    path.close().unwrap();
     assert_eq!(log.param("bag.odometry_source"), Some("/tf odom -> base_footprint"));
     let s = log.scans().next().unwrap();
     assert!(close(s.odom_pose, Pose2::new(0.5, 0.0, 0.0)), "{:?}", s.odom_pose);
@@ -214,7 +220,7 @@ fn odometry_from_a_tf_chain_and_a_composed_mounting() {
     // Without any odometry, the error says what was looked for.
     let path = write_mcap("no-odometry", &[("/scan", SCAN, "cdr", scan(true, 1.5, "laser", &[1.0]))]);
     let err = read_bag(&path, &BagConfig::default()).unwrap_err();
-    std::fs::remove_file(&path).unwrap();
+    path.close().unwrap();
     assert!(matches!(err.kind, BagErrorKind::NoOdometry(_)), "{err}");
     assert!(err.to_string().contains("no topic /odom and no transform chain from odom to base_link on /tf"), "{err}");
 }
@@ -231,7 +237,7 @@ fn stamps_out_of_storage_order_are_sorted_and_reported() {
         ],
     );
     let log = read_bag(&path, &BagConfig::default()).unwrap();
-    std::fs::remove_file(&path).unwrap();
+    path.close().unwrap();
     assert!(log.is_time_ordered());
     assert_eq!(log.summary.n_time_reversals, 2);
     assert!(log.summary.sorted);
@@ -256,14 +262,14 @@ fn ros1_messages_in_mcap_read_as_cdr_ones_do() {
     let a = write_mcap("ros1-in-mcap", &messages(false, "ros1"));
     let b = write_mcap("cdr-in-mcap", &messages(true, "cdr"));
     let (la, lb) = (read_bag(&a, &BagConfig::default()).unwrap(), read_bag(&b, &BagConfig::default()).unwrap());
-    std::fs::remove_file(&a).unwrap();
-    std::fs::remove_file(&b).unwrap();
+    a.close().unwrap();
+    b.close().unwrap();
     assert_eq!(la, lb);
     assert_eq!(la.scans().count(), 1);
 
     let c = write_mcap("json-in-mcap", &[("/scan", SCAN, "json", b"{}".to_vec())]);
     let err = read_bag(&c, &BagConfig::default()).unwrap_err();
-    std::fs::remove_file(&c).unwrap();
+    c.close().unwrap();
     assert!(err.to_string().contains("topic /scan, message 0: unsupported: serialization format `json`"), "{err}");
 }
 
@@ -275,7 +281,7 @@ fn a_hostile_scan_in_mcap_names_its_index() {
     let path =
         write_mcap("hostile", &[("/scan", SCAN, "cdr", scan(true, 1.0, "laser", &[1.0])), ("/scan", SCAN, "cdr", bad)]);
     let err = read_bag(&path, &BagConfig::default()).unwrap_err();
-    std::fs::remove_file(&path).unwrap();
+    path.close().unwrap();
     assert!(
         err.to_string()
             .contains("topic /scan, message 1: message truncated: field `ranges` at byte 52 needs 8589934592 bytes"),

@@ -68,18 +68,17 @@ fn round_trip_gives_an_identical_sampler() {
 
 #[test]
 fn files_load_back_and_missing_files_are_named() {
-    let dir = std::env::temp_dir().join(format!("mcl-density-tree-persist-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("office.tree");
+    let dir = tempfile::Builder::new().prefix("mcl-density-tree-persist-").tempdir().unwrap();
+    let path = dir.path().join("office.tree");
     let s = sampler(5_000, false);
     std::fs::write(&path, bytes_of(&s)).unwrap();
     let back = load_from_path(&path, FP).unwrap();
     same_behaviour(&s, &back);
     // A file that does not exist: an I/O error naming it.
-    let err = load_from_path(&dir.join("nope.tree"), FP).unwrap_err();
+    let err = load_from_path(&dir.path().join("nope.tree"), FP).unwrap_err();
     assert!(matches!(err, PersistError::Io { path: Some(_), .. }), "{err}");
     assert!(err.to_string().contains("nope.tree"), "{err}");
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }
 
 #[test]

@@ -62,8 +62,8 @@ fn crops_keep_the_world_frame() {
 
 #[test]
 fn gif_frames_are_written_and_decodable() {
-    let dir = std::env::temp_dir().join(format!("mcl-render-{}", std::process::id()));
-    let path = dir.join("a.gif");
+    let dir = tempfile::Builder::new().prefix("mcl-render-").tempdir().unwrap();
+    let path = dir.path().join("a.gif");
     let r = Renderer::new(&room(), 200);
     let mut gif = GifWriter::create(&path, 100).unwrap();
     for k in 0..3 {

@@ -6,16 +6,12 @@ use mcl_maps::{
     MapError, MapMode, RosLoadOptions, UnknownFields, load_ros_map, load_ros_map_with, parse_ascii_map,
     require_free_space,
 };
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
+use tempfile::TempDir;
 
-fn scratch_dir() -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let dir =
-        std::env::temp_dir().join(format!("mcl-maps-bad-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh empty folder, removed when dropped (also when the test fails).
+fn scratch_dir() -> TempDir {
+    tempfile::Builder::new().prefix("mcl-maps-bad-").tempdir().unwrap()
 }
 
 const GOOD_YAML: &str =
@@ -23,11 +19,11 @@ const GOOD_YAML: &str =
 const GOOD_PGM: &[u8] = b"P5\n2 2\n255\n\x00\xfe\xcd\xfe";
 
 /// Writes `m.yaml` and `m.pgm` into a fresh folder and loads the map.
-fn load(yaml: &str, pgm: &[u8]) -> (Result<mcl_maps::RosMap, MapError>, PathBuf) {
+fn load(yaml: &str, pgm: &[u8]) -> (Result<mcl_maps::RosMap, MapError>, TempDir) {
     let dir = scratch_dir();
-    std::fs::write(dir.join("m.yaml"), yaml).unwrap();
-    std::fs::write(dir.join("m.pgm"), pgm).unwrap();
-    (load_ros_map(dir.join("m.yaml")), dir)
+    std::fs::write(dir.path().join("m.yaml"), yaml).unwrap();
+    std::fs::write(dir.path().join("m.pgm"), pgm).unwrap();
+    (load_ros_map(dir.path().join("m.yaml")), dir)
 }
 
 /// Loads a broken map and checks that the message is `<file>:<expected>`.
@@ -35,10 +31,10 @@ fn check(yaml: &str, pgm: &[u8], file: &str, expected: &str) {
     let (result, dir) = load(yaml, pgm);
     let err = result.err().unwrap_or_else(|| panic!("{yaml:?} loaded"));
     let text = err.to_string();
-    let prefix = format!("{}", dir.join(file).display());
+    let prefix = format!("{}", dir.path().join(file).display());
     assert!(text.starts_with(&prefix), "{text:?} should start with {prefix:?}");
     assert!(text[prefix.len()..].starts_with(expected), "{text:?} should continue with {expected:?}");
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }
 
 fn with(line: &str, replacement: &str) -> String {
@@ -60,7 +56,7 @@ fn the_good_map_loads() {
     assert_eq!(map.grid[(1, 1)], Occupancy::Free);
     assert_eq!(map.grid[(0, 0)], Occupancy::Unknown);
     assert_eq!(map.grid[(1, 0)], Occupancy::Free);
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }
 
 #[test]
@@ -134,50 +130,56 @@ fn bad_images_name_the_image_file() {
 #[test]
 fn a_missing_image_names_the_resolved_path() {
     let dir = scratch_dir();
-    std::fs::write(dir.join("m.yaml"), with("image", "image: nothing.pgm")).unwrap();
-    let err = load_ros_map(dir.join("m.yaml")).unwrap_err();
+    std::fs::write(dir.path().join("m.yaml"), with("image", "image: nothing.pgm")).unwrap();
+    let err = load_ros_map(dir.path().join("m.yaml")).unwrap_err();
     assert!(matches!(err, MapError::Io { .. }));
-    assert!(err.to_string().starts_with(&format!("{}: cannot read", dir.join("nothing.pgm").display())), "{err}");
-    let err = load_ros_map(dir.join("absent.yaml")).unwrap_err();
-    assert!(err.to_string().starts_with(&format!("{}: cannot read", dir.join("absent.yaml").display())), "{err}");
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(
+        err.to_string().starts_with(&format!("{}: cannot read", dir.path().join("nothing.pgm").display())),
+        "{err}"
+    );
+    let err = load_ros_map(dir.path().join("absent.yaml")).unwrap_err();
+    assert!(
+        err.to_string().starts_with(&format!("{}: cannot read", dir.path().join("absent.yaml").display())),
+        "{err}"
+    );
+    dir.close().unwrap();
 }
 
 #[test]
 fn non_utf8_yaml_is_an_error_with_a_line() {
     let (result, dir) = load("image: m.pgm\nresolution: \u{0}\n", GOOD_PGM);
     assert!(result.is_err());
-    std::fs::write(dir.join("m.yaml"), b"image: m.pgm\n\xff\xfe\n").unwrap();
-    let err = load_ros_map(dir.join("m.yaml")).unwrap_err().to_string();
+    std::fs::write(dir.path().join("m.yaml"), b"image: m.pgm\n\xff\xfe\n").unwrap();
+    let err = load_ros_map(dir.path().join("m.yaml")).unwrap_err().to_string();
     assert!(err.contains("m.yaml:2: YAML: not valid UTF-8"), "{err}");
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }
 
 #[test]
 fn unknown_fields_can_be_warnings() {
     let dir = scratch_dir();
-    std::fs::write(dir.join("m.yaml"), GOOD_YAML.to_owned() + "map_name: lab\n").unwrap();
-    std::fs::write(dir.join("m.pgm"), GOOD_PGM).unwrap();
+    std::fs::write(dir.path().join("m.yaml"), GOOD_YAML.to_owned() + "map_name: lab\n").unwrap();
+    std::fs::write(dir.path().join("m.pgm"), GOOD_PGM).unwrap();
     let options = RosLoadOptions { unknown_fields: UnknownFields::Warn, ..RosLoadOptions::default() };
-    let map = load_ros_map_with(dir.join("m.yaml"), &options).unwrap();
+    let map = load_ros_map_with(dir.path().join("m.yaml"), &options).unwrap();
     assert_eq!(map.meta.warnings.len(), 1);
     assert!(map.meta.warnings[0].contains("m.yaml:7: unknown field 'map_name'"), "{:?}", map.meta.warnings);
-    assert!(load_ros_map(dir.join("m.yaml")).is_err());
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(load_ros_map(dir.path().join("m.yaml")).is_err());
+    dir.close().unwrap();
 }
 
 #[test]
 fn yaml_variants_that_ros_accepts() {
     // Booleans for negate (nav2), quoted numbers (yaml-cpp), integers, a flow-free origin, an absolute image path.
     let dir = scratch_dir();
-    std::fs::write(dir.join("m.pgm"), GOOD_PGM).unwrap();
+    std::fs::write(dir.path().join("m.pgm"), GOOD_PGM).unwrap();
     let yaml = format!(
         "image: {}\nresolution: \"0.5\"\norigin:\n  - 1\n  - -2\n  - 3.5\nnegate: true\noccupied_thresh: 1\n\
          free_thresh: 0\nmode: scale\n",
-        dir.join("m.pgm").display()
+        dir.path().join("m.pgm").display()
     );
-    std::fs::write(dir.join("sub.yaml"), yaml).unwrap();
-    let map = load_ros_map(dir.join("sub.yaml")).unwrap();
+    std::fs::write(dir.path().join("sub.yaml"), yaml).unwrap();
+    let map = load_ros_map(dir.path().join("sub.yaml")).unwrap();
     assert_eq!(map.meta.resolution, 0.5);
     assert_eq!(map.meta.origin, mcl_geometry::Pose2::new(1.0, -2.0, 3.5));
     assert!(map.meta.negate);
@@ -185,17 +187,17 @@ fn yaml_variants_that_ros_accepts() {
     // negate: pixel 0 → c = 255 → p = 0, not below free_thresh 0 → graded 1 + 98·0 = 1; 254 → p = 254/255 → 98.
     assert_eq!(map.cells[(0, 1)], 1);
     assert_eq!(map.cells[(1, 1)], 98);
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }
 
 /// Writes a PNG with the `image` crate and loads it through a YAML file with the given mode.
 fn load_png(img: image::DynamicImage, mode: &str) -> mcl_maps::RosMap {
     let dir = scratch_dir();
-    img.save_with_format(dir.join("m.png"), image::ImageFormat::Png).unwrap();
+    img.save_with_format(dir.path().join("m.png"), image::ImageFormat::Png).unwrap();
     let yaml = GOOD_YAML.replace("m.pgm", "m.png") + &format!("mode: {mode}\n");
-    std::fs::write(dir.join("m.yaml"), yaml).unwrap();
-    let map = load_ros_map(dir.join("m.yaml")).unwrap();
-    std::fs::remove_dir_all(&dir).unwrap();
+    std::fs::write(dir.path().join("m.yaml"), yaml).unwrap();
+    let map = load_ros_map(dir.path().join("m.yaml")).unwrap();
+    dir.close().unwrap();
     map
 }
 
@@ -228,7 +230,7 @@ fn png_colour_types_are_read_as_map_server_reads_them() {
 fn sixteen_bit_plain_pgm_loads() {
     let (map, dir) = load(GOOD_YAML, b"P2\n# 16-bit\n2 1\n65535\n0 65535\n");
     assert_eq!(map.unwrap().grid.data(), &[Occupancy::Occupied, Occupancy::Free]);
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }
 
 #[test]

@@ -7,17 +7,11 @@ use mcl_maps::{
     write_ascii_map,
 };
 use proptest::prelude::*;
-use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use tempfile::TempDir;
 
-/// A fresh empty folder for one test case.
-fn scratch_dir() -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let dir =
-        std::env::temp_dir().join(format!("mcl-maps-rt-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh empty folder for one test case, removed when dropped (also when the case fails).
+fn scratch_dir() -> TempDir {
+    tempfile::Builder::new().prefix("mcl-maps-rt-").tempdir().unwrap()
 }
 
 fn geometry() -> impl Strategy<Value = GridGeometry> {
@@ -45,18 +39,18 @@ proptest! {
     #[test]
     fn ros_map_round_trips(grid in occupancy_grid(), negate in any::<bool>()) {
         let dir = scratch_dir();
-        let yaml = dir.join("m.yaml");
+        let yaml = dir.path().join("m.yaml");
         save_ros_map_with(&grid, &yaml, &RosSaveOptions { negate, image_name: None }).unwrap();
         let map = load_ros_map(&yaml).unwrap();
         prop_assert_eq!(map.meta.negate, negate);
         prop_assert_eq!(&map.grid, &grid);
         // The PGM is binary P5 with map_saver's grey levels (negated when asked).
-        let pgm = std::fs::read(dir.join("m.pgm")).unwrap();
+        let pgm = std::fs::read(dir.path().join("m.pgm")).unwrap();
         let header = format!("P5\n{} {}\n255\n", grid.width(), grid.height());
         prop_assert!(pgm.starts_with(header.as_bytes()));
         let levels = if negate { [255u8, 1, 50] } else { [0u8, 254, 205] };
         prop_assert!(pgm[header.len()..].iter().all(|v| levels.contains(v)));
-        std::fs::remove_dir_all(&dir).unwrap();
+        dir.close().unwrap();
     }
 
     #[test]
@@ -72,13 +66,13 @@ proptest! {
             .collect();
         let mosaic = Grid::from_vec(g, data).unwrap();
         let dir = scratch_dir();
-        save_mosaic(&mosaic, dir.join("c.yaml")).unwrap();
-        let back = load_mosaic(dir.join("c.yaml")).unwrap();
+        save_mosaic(&mosaic, dir.path().join("c.yaml")).unwrap();
+        let back = load_mosaic(dir.path().join("c.yaml")).unwrap();
         prop_assert_eq!(back.geometry(), mosaic.geometry());
         for (a, b) in back.data().iter().zip(mosaic.data()) {
             prop_assert!((a - b).abs() <= 0.5 / 255.0 + 1e-6, "{} vs {}", a, b);
         }
-        std::fs::remove_dir_all(&dir).unwrap();
+        dir.close().unwrap();
     }
 }
 
@@ -86,17 +80,17 @@ proptest! {
 fn saving_overwrites_and_names_the_image_after_the_yaml_file() {
     let dir = scratch_dir();
     let grid = parse_ascii_map("resolution: 0.25\norigin: 1 2 0.5\n#.?\n").unwrap();
-    save_ros_map(&grid, dir.join("first.yaml")).unwrap();
-    save_ros_map(&grid, dir.join("first.yaml")).unwrap();
-    let yaml = std::fs::read_to_string(dir.join("first.yaml")).unwrap();
+    save_ros_map(&grid, dir.path().join("first.yaml")).unwrap();
+    save_ros_map(&grid, dir.path().join("first.yaml")).unwrap();
+    let yaml = std::fs::read_to_string(dir.path().join("first.yaml")).unwrap();
     assert_eq!(
         yaml,
         "image: first.pgm\nmode: trinary\nresolution: 0.25\norigin: [1.0, 2.0, 0.5]\nnegate: 0\n\
          occupied_thresh: 0.65\nfree_thresh: 0.196\n"
     );
     let mut names: Vec<String> =
-        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     names.sort();
     assert_eq!(names, ["first.pgm", "first.yaml"]);
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }

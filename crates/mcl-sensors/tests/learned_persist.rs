@@ -99,9 +99,8 @@ fn round_trip_gives_an_identical_sampler_and_other_maps_are_refused() {
 fn pool_samplers_round_trip_through_files() {
     let (map, laser, set) = trained();
     let dual = LearnedDual::new(ArticleFeatures, build_pool(&set, &map, 300), laser.fingerprint()).unwrap();
-    let dir = std::env::temp_dir().join(format!("mcl-sensors-persist-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("office.tree");
+    let dir = tempfile::Builder::new().prefix("mcl-sensors-persist-").tempdir().unwrap();
+    let path = dir.path().join("office.tree");
     let mut bytes = Vec::new();
     dual.save(&mut bytes, &map).unwrap();
     std::fs::write(&path, bytes).unwrap();
@@ -112,14 +111,14 @@ fn pool_samplers_round_trip_through_files() {
     let scan = laser.simulate(&uniform_free_pose(&free, &mut rng), &mut rng);
     assert_eq!(draws(&loaded, &scan), draws(&dual, &scan));
     let missing = LearnedDual::<ArticleFeatures, PoolSampler>::load_from_path(
-        &dir.join("missing.tree"),
+        &dir.path().join("missing.tree"),
         ArticleFeatures,
         laser.fingerprint(),
         &map,
     )
     .unwrap_err();
     assert!(missing.to_string().contains("missing.tree"), "{missing}");
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }
 
 #[test]

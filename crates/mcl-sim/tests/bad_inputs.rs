@@ -168,8 +168,8 @@ fn every_file_of_the_corpus_is_listed() {
 
 #[test]
 fn the_valid_companions_work_with_every_command() {
-    let dir = std::env::temp_dir().join(format!("mcl-bad-inputs-good-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::Builder::new().prefix("mcl-bad-inputs-good-").tempdir().unwrap();
+    let dir = tmp.path();
     let out_traj = dir.join("out.traj").display().to_string();
     let tree = dir.join("good.tree").display().to_string();
     // The default sampler (the neighbour sampler) with the same small training as good-dual.yaml.
@@ -214,5 +214,4 @@ fn the_valid_companions_work_with_every_command() {
     // The estimate written by localize has one pose per scan of good.clf.
     let traj = mcl_logs::read_trajectory_file(&out_traj).expect("the estimate reads back");
     assert_eq!(traj.len(), 3);
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use tempfile::TempDir;
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -15,11 +16,9 @@ fn path(rel: &str) -> String {
     repo().join(rel).display().to_string()
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mcl-bags-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder of its own under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-bags-cli-{name}-")).tempdir().unwrap()
 }
 
 fn mcl(args: &[&str]) -> (bool, String, String) {
@@ -59,7 +58,8 @@ fn ate(trajectory: &Path) -> f64 {
 
 #[test]
 fn every_bag_format_gives_the_trajectory_of_the_carmen_log_it_holds() {
-    let dir = temp_dir("track");
+    let tmp = temp_dir("track");
+    let dir = tmp.path();
     let fixtures = "crates/mcl-bags/fixtures";
     let ros1 = track(&path(&format!("{fixtures}/mit-csail.bag")), &dir.join("ros1.tum"));
     let mcap = track(&path(&format!("{fixtures}/mit-csail-ros2-mcap")), &dir.join("mcap.tum"));
@@ -90,7 +90,8 @@ fn every_bag_format_gives_the_trajectory_of_the_carmen_log_it_holds() {
 
 #[test]
 fn a_bag_feeds_map_building_and_names_its_topics_when_one_is_missing() {
-    let dir = temp_dir("map");
+    let tmp = temp_dir("map");
+    let dir = tmp.path();
     let bag = path("crates/mcl-bags/fixtures/intel-first300-ros2-mcap");
     let out = dir.join("intel.yaml").display().to_string();
     let said = runs(&["map", "--bag", &bag, "--out", &out]);

@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use tempfile::TempDir;
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
@@ -14,11 +15,9 @@ fn fx(p: &str) -> String {
     fixtures().join(p).display().to_string()
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mcl-cli-commands-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder of its own under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-cli-commands-{name}-")).tempdir().unwrap()
 }
 
 fn ok(args: &[&str]) -> Output {
@@ -71,7 +70,8 @@ fn localize_csail_head(params: &str, out: &str) -> Output {
 
 #[test]
 fn csail_tracking_from_the_first_reference_pose_is_accurate_and_deterministic() {
-    let dir = temp_dir("csail");
+    let tmp = temp_dir("csail");
+    let dir = tmp.path();
     let traj = dir.join("csail.traj").display().to_string();
     let (join, align) = csail_reference();
     let run = |out: &str| localize_csail_head(&fx("real/params/nav2-default.yaml"), out);
@@ -126,7 +126,8 @@ fn csail_tracking_from_the_first_reference_pose_is_accurate_and_deterministic() 
 /// table would take 257 MB there): tracking stays as accurate as with the likelihood field.
 #[test]
 fn csail_tracking_with_the_beam_model_on_a_compressed_table() {
-    let dir = temp_dir("compressed");
+    let tmp = temp_dir("compressed");
+    let dir = tmp.path();
     let params = dir.join("beam.yaml");
     std::fs::write(
         &params,
@@ -144,7 +145,8 @@ fn csail_tracking_with_the_beam_model_on_a_compressed_table() {
 
 #[test]
 fn a_map_built_from_corrected_scans_serves_the_raw_scans() {
-    let dir = temp_dir("intel");
+    let tmp = temp_dir("intel");
+    let dir = tmp.path();
     let map = dir.join("intel.yaml").display().to_string();
     let out = ok(&["map", "--log", &fx("real/intel-corrected-first300scans.log.gz"), "--out", &map]);
     assert!(String::from_utf8_lossy(&out.stdout).contains("300 scans"));
@@ -172,7 +174,8 @@ fn a_map_built_from_corrected_scans_serves_the_raw_scans() {
 
 #[test]
 fn trees_train_save_inspect_and_serve_mixture_mcl() {
-    let dir = temp_dir("tree");
+    let tmp = temp_dir("tree");
+    let dir = tmp.path();
     let params = dir.join("p.yaml");
     std::fs::write(&params, "dual_training_scans: 5000\nalgorithm: mixture\nparticles: 300\n").unwrap();
     let tree = dir.join("csail.tree").display().to_string();
@@ -235,7 +238,8 @@ fn trees_train_save_inspect_and_serve_mixture_mcl() {
 
 #[test]
 fn render_draws_a_trajectory_with_its_scans() {
-    let dir = temp_dir("render");
+    let tmp = temp_dir("render");
+    let dir = tmp.path();
     let traj = dir.join("t.traj");
     // Three poses of the CSAIL fixture's scans 61.. (map frame) from the first reference pose onwards.
     std::fs::write(

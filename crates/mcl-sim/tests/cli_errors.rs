@@ -3,16 +3,15 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use tempfile::TempDir;
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mcl-cli-errors-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder of its own under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-cli-errors-{name}-")).tempdir().unwrap()
 }
 
 fn mcl(args: &[&str]) -> Output {
@@ -40,7 +39,8 @@ fn flaser(ranges: &str) -> String {
 
 #[test]
 fn malformed_logs_name_the_file_and_line() {
-    let dir = temp_dir("logs");
+    let tmp = temp_dir("logs");
+    let dir = tmp.path();
     let cases = [
         ("nan-token.clf", format!("# header\n{}{}", flaser("1.0 1.5 2.0"), flaser("1.0 abc 2.0")), ":3", "range[1]"),
         ("negative.clf", format!("{}{}", flaser("1.0 1.5 2.0"), flaser("1.0 -1.5 2.0")), ":2", "negative"),
@@ -69,7 +69,8 @@ fn malformed_logs_name_the_file_and_line() {
 
 #[test]
 fn malformed_maps_name_the_file_and_field() {
-    let dir = temp_dir("maps");
+    let tmp = temp_dir("maps");
+    let dir = tmp.path();
     let log = fixtures().join("logs/mit-csail-head200.clf").display().to_string();
     let pgm = "P5\n4 3\n255\n".to_string();
     let mut bytes = pgm.into_bytes();
@@ -109,7 +110,8 @@ fn malformed_maps_name_the_file_and_field() {
 
 #[test]
 fn bad_parameter_files_name_the_line_and_key() {
-    let dir = temp_dir("params");
+    let tmp = temp_dir("params");
+    let dir = tmp.path();
     let log = fixtures().join("logs/mit-csail-head200.clf").display().to_string();
     let cases = [
         ("unknown.yaml", "alpha1: 0.2\nsigma_hitt: 0.2\n", "unknown.yaml:2", "sigma_hitt"),
@@ -138,7 +140,8 @@ fn bad_parameter_files_name_the_line_and_key() {
 
 #[test]
 fn messages_name_the_parameter_and_stay_short() {
-    let dir = temp_dir("messages");
+    let tmp = temp_dir("messages");
+    let dir = tmp.path();
     let log = fixtures().join("logs/mit-csail-head200.clf").display().to_string();
     let long = "x".repeat(10_000);
     let cases = [
@@ -165,7 +168,8 @@ fn messages_name_the_parameter_and_stay_short() {
 
 #[test]
 fn bad_trajectories_and_references_name_the_file_and_line() {
-    let dir = temp_dir("traj");
+    let tmp = temp_dir("traj");
+    let dir = tmp.path();
     let good = dir.join("good.traj");
     std::fs::write(&good, "# t x y theta\n1.0 0 0 0\n2.0 1 0 0\n").unwrap();
     let bad = dir.join("bad.traj");
@@ -219,7 +223,8 @@ fn bad_trajectories_and_references_name_the_file_and_line() {
 
 #[test]
 fn an_output_that_names_an_input_is_refused_and_the_input_kept() {
-    let dir = temp_dir("overwrite");
+    let tmp = temp_dir("overwrite");
+    let dir = tmp.path();
     let log = dir.join("run.clf");
     std::fs::write(&log, flaser("1.0 2.0 3.0").repeat(3)).unwrap();
     // A copy of the map, so that a regression overwrites nothing of the repository's.
@@ -259,7 +264,7 @@ fn an_output_that_names_an_input_is_refused_and_the_input_kept() {
     assert_eq!(std::fs::read(&pgm).unwrap(), before);
     assert_eq!(std::fs::read(dir.join("csail.yaml")).unwrap(), map_before);
     assert_eq!(std::fs::read(&image).unwrap(), image_before);
-    let left: Vec<_> = std::fs::read_dir(&dir)
+    let left: Vec<_> = std::fs::read_dir(dir)
         .unwrap()
         .flatten()
         .filter(|e| e.file_name().to_string_lossy().contains(".probe-"))
@@ -269,7 +274,8 @@ fn an_output_that_names_an_input_is_refused_and_the_input_kept() {
 
 #[test]
 fn a_map_being_written_by_another_process_is_refused() {
-    let dir = temp_dir("map-lock");
+    let tmp = temp_dir("map-lock");
+    let dir = tmp.path();
     let log = fixtures().join("logs/mit-csail-head200.clf").display().to_string();
     let out = dir.join("same.yaml");
     // Another writer holds the output's lock (as a concurrent `mcl map --out same.yaml` does while it maps).
@@ -324,8 +330,8 @@ fn every_subcommand_explains_itself() {
 
 #[test]
 fn experiments_refuse_scenario_flags_they_do_not_read() {
-    let out = temp_dir("scenario_flags");
-    let out = out.to_str().unwrap();
+    let tmp = temp_dir("scenario_flags");
+    let out = tmp.path().to_str().unwrap();
     for (args, expected) in [
         (vec!["noise-sweep", "--map", "museum"], "noise-sweep takes no --map (only laser-kidnap"),
         (vec!["kidnap", "--start", "known"], "kidnap takes no --start"),

@@ -5,9 +5,8 @@ use std::path::Path;
 
 #[test]
 fn the_embedded_data_holds_every_dataset_full_and_quick() {
-    let dir = std::env::temp_dir().join(format!("mcl-sim-embedded-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let data = materialize(&dir).unwrap();
+    let dir = tempfile::Builder::new().prefix("mcl-sim-embedded-").tempdir().unwrap();
+    let data = materialize(dir.path()).unwrap();
     for name in ["csail", "intel", "wean1", "wean2", "wean3", "wean4"] {
         dataset(name, &data, false).unwrap().check().unwrap();
     }
@@ -19,10 +18,10 @@ fn the_embedded_data_holds_every_dataset_full_and_quick() {
     let yaml = std::fs::read_to_string(data.join("maps/csail.yaml")).unwrap();
     assert!(yaml.contains("image: csail.pgm"), "{yaml}");
     // A second call reuses the folder.
-    assert_eq!(materialize(&dir).unwrap(), data);
+    assert_eq!(materialize(dir.path()).unwrap(), data);
     assert!(dataset("wean2", &data, true).is_err());
     assert!(dataset("mars", &data, false).is_err());
     let missing = dataset("csail", Path::new("/nonexistent"), false).unwrap();
     assert!(missing.check().unwrap_err().to_string().contains("--data"));
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }

@@ -8,16 +8,15 @@ use mcl_sim::commands::{LocalizeArgs, localize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use tempfile::TempDir;
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mcl-determinism-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder of its own under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-determinism-{name}-")).tempdir().unwrap()
 }
 
 /// `mcl localize`'s flags, parsed as the binary parses them.
@@ -64,7 +63,8 @@ fn on_threads<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
 
 #[test]
 fn localization_is_identical_on_one_and_two_threads() {
-    let dir = temp_dir("threads");
+    let tmp = temp_dir("threads");
+    let dir = tmp.path();
     // More particles than one random-stream chunk (512), so two threads really split the work.
     let cases = [
         ("mcl", "algorithm: mcl\nparticles: 1500\n", "reference"),
@@ -94,7 +94,6 @@ fn localization_is_identical_on_one_and_two_threads() {
     let cli = Localize::try_parse_from(args).unwrap();
     on_threads(2, || localize(&cli.args)).unwrap();
     assert_ne!(std::fs::read(&out).unwrap(), std::fs::read(dir.join("mcl-1.traj")).unwrap());
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 fn mcl(args: &[&str]) {
@@ -131,7 +130,8 @@ fn manifest_without_times(bytes: &[u8]) -> serde_json::Value {
 
 #[test]
 fn two_processes_write_identical_files() {
-    let dir = temp_dir("processes");
+    let tmp = temp_dir("processes");
+    let dir = tmp.path();
     // localize: the trajectory, byte for byte.
     let params = dir.join("p.yaml");
     std::fs::write(&params, "algorithm: mixture\nparticles: 600\ndual_training_scans: 200\n").unwrap();
@@ -172,5 +172,4 @@ fn two_processes_write_identical_files() {
             assert!(a == b, "{} differs between the two processes", name.display());
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

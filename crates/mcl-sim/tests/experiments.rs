@@ -1,13 +1,13 @@
 //! Every experiment runs in quick mode and writes its files: the CSV with its columns, the figure as PNG
 //! and SVG, summary.md and manifest.json.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
+use tempfile::TempDir;
 
-fn out_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mcl-sim-exp-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+/// A fresh output folder under the system's temporary folder, removed when dropped (also when the test fails).
+fn out_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-sim-exp-{name}-")).tempdir().unwrap()
 }
 
 fn run_quick(name: &str, dir: &Path) {
@@ -53,11 +53,12 @@ fn column(rows: &[Vec<String>], name: &str) -> usize {
 
 #[test]
 fn noise_sweep_quick_writes_its_files_and_shows_the_low_noise_failure_of_mcl() {
-    let dir = out_dir("noise-sweep");
-    run_quick("noise-sweep", &dir);
+    let tmp = out_dir("noise-sweep");
+    let dir = tmp.path();
+    run_quick("noise-sweep", dir);
     let rows = check_files(
         "noise-sweep",
-        &dir,
+        dir,
         &["algorithm", "particles", "noise", "runs", "mean_error_cm", "ci95_cm", "median_error_cm"],
     );
     let (a, m, p, e) = (
@@ -80,7 +81,7 @@ fn noise_sweep_quick_writes_its_files_and_shows_the_low_noise_failure_of_mcl() {
     }
     // Running again resumes: nothing is recomputed and the files are the same.
     let before = std::fs::read_to_string(dir.join("noise-sweep.csv")).unwrap();
-    run_quick("noise-sweep", &dir);
+    run_quick("noise-sweep", dir);
     assert_eq!(before, std::fs::read_to_string(dir.join("noise-sweep.csv")).unwrap());
 }
 
@@ -103,9 +104,10 @@ const KIDNAP_ALGORITHMS: [&str; 5] = ["mcl", "mcl-random", "mixture", "augmented
 
 #[test]
 fn kidnap_quick_writes_per_step_errors_and_plain_mcl_does_not_recover() {
-    let dir = out_dir("kidnap");
-    run_quick("kidnap", &dir);
-    let rows = check_files("kidnap", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "ci95_cm"]);
+    let tmp = out_dir("kidnap");
+    let dir = tmp.path();
+    run_quick("kidnap", dir);
+    let rows = check_files("kidnap", dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "ci95_cm"]);
     for alg in KIDNAP_ALGORITHMS {
         step_window(&rows, alg, 1, 200);
     }
@@ -116,9 +118,10 @@ fn kidnap_quick_writes_per_step_errors_and_plain_mcl_does_not_recover() {
 
 #[test]
 fn sample_size_quick_shows_mcl_needing_many_samples_at_low_noise() {
-    let dir = out_dir("sample-size");
-    run_quick("sample-size", &dir);
-    let rows = check_files("sample-size", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "noise"]);
+    let tmp = out_dir("sample-size");
+    let dir = tmp.path();
+    run_quick("sample-size", dir);
+    let rows = check_files("sample-size", dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "noise"]);
     let (a, m, s, e, p) = (
         column(&rows, "algorithm"),
         column(&rows, "particles"),
@@ -141,10 +144,11 @@ fn sample_size_quick_shows_mcl_needing_many_samples_at_low_noise() {
 
 #[test]
 fn laser_kidnap_quick_tracks_from_a_known_start_and_the_kidnap_costs_accuracy() {
-    let dir = out_dir("laser-kidnap");
-    run_quick_with("laser-kidnap", &dir, &["--kidnap", "teleport", "--start", "known"]);
+    let tmp = out_dir("laser-kidnap");
+    let dir = tmp.path();
+    run_quick_with("laser-kidnap", dir, &["--kidnap", "teleport", "--start", "known"]);
     let rows =
-        check_files("laser-kidnap", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "parameter"]);
+        check_files("laser-kidnap", dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "parameter"]);
     for alg in KIDNAP_ALGORITHMS {
         step_window(&rows, alg, 1, 80);
     }
@@ -165,11 +169,11 @@ fn time_lost(dir: &Path) -> Vec<(String, f64)> {
 }
 
 /// Runs a quick laser-kidnap or sonar-kidnap into `folder`, checks its files and that every algorithm has all 120
-/// steps; the output folder and the CSV rows.
-fn quick_map_kidnap(name: &str, folder: &str) -> (PathBuf, Vec<Vec<String>>) {
+/// steps; the output folder (removed when dropped) and the CSV rows.
+fn quick_map_kidnap(name: &str, folder: &str) -> (TempDir, Vec<Vec<String>>) {
     let dir = out_dir(folder);
-    run_quick(name, &dir);
-    let rows = check_files(name, &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "parameter"]);
+    run_quick(name, dir.path());
+    let rows = check_files(name, dir.path(), &["algorithm", "particles", "step", "runs", "mean_error_cm", "parameter"]);
     for alg in KIDNAP_ALGORITHMS {
         step_window(&rows, alg, 1, 120);
     }
@@ -181,7 +185,7 @@ fn laser_kidnap_quick_with_odometry_failures_scores_the_time_lost() {
     let (dir, rows) = quick_map_kidnap("laser-kidnap", "laser-kidnap-failures");
     // The runs start at the true pose, and MCL with nav2's likelihood field tracks it at first.
     assert!(step_window(&rows, "mcl", 1, 10) < 50.0);
-    let lost = time_lost(&dir);
+    let lost = time_lost(dir.path());
     assert_eq!(lost.len(), KIDNAP_ALGORITHMS.len(), "{lost:?}");
     assert!(lost.iter().all(|(_, p)| (0.0..=100.0).contains(p)), "{lost:?}");
 }
@@ -191,14 +195,15 @@ fn sonar_kidnap_quick_writes_every_algorithm_and_step() {
     let (dir, rows) = quick_map_kidnap("sonar-kidnap", "sonar-kidnap");
     // 12 sonars are enough to track from the true start for the first steps.
     assert!(step_window(&rows, "mcl", 1, 10) < 100.0);
-    assert_eq!(time_lost(&dir).len(), KIDNAP_ALGORITHMS.len());
+    assert_eq!(time_lost(dir.path()).len(), KIDNAP_ALGORITHMS.len());
 }
 
 #[test]
 fn ceiling_quick_tracks_until_the_odometry_jump() {
-    let dir = out_dir("ceiling");
-    run_quick("ceiling", &dir);
-    let rows = check_files("ceiling", &dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "time_s"]);
+    let tmp = out_dir("ceiling");
+    let dir = tmp.path();
+    run_quick("ceiling", dir);
+    let rows = check_files("ceiling", dir, &["algorithm", "particles", "step", "runs", "mean_error_cm", "time_s"]);
     for alg in KIDNAP_ALGORITHMS {
         step_window(&rows, alg, 1, 120);
     }
@@ -211,11 +216,12 @@ fn ceiling_quick_tracks_until_the_odometry_jump() {
 
 #[test]
 fn grid_vs_mcl_quick_finer_grids_are_more_accurate() {
-    let dir = out_dir("grid-vs-mcl");
-    run_quick("grid-vs-mcl", &dir);
+    let tmp = out_dir("grid-vs-mcl");
+    let dir = tmp.path();
+    run_quick("grid-vs-mcl", dir);
     let rows = check_files(
         "grid-vs-mcl",
-        &dir,
+        dir,
         &["method", "resolution_cm", "particles", "runs", "mean_error_cm", "ci95_cm", "update_ms", "sensor"],
     );
     assert!(dir.join("fig7b.png").exists());
@@ -237,11 +243,12 @@ fn grid_vs_mcl_quick_finer_grids_are_more_accurate() {
 
 #[test]
 fn timing_quick_measures_every_configuration() {
-    let dir = out_dir("timing");
-    run_quick("timing", &dir);
+    let tmp = out_dir("timing");
+    let dir = tmp.path();
+    run_quick("timing", dir);
     let rows = check_files(
         "timing",
-        &dir,
+        dir,
         &["algorithm", "sensor", "raycast", "particles", "threads", "update_us_median", "tree_build_share"],
     );
     assert!(dir.join("fig21b.png").exists() && dir.join("fig22.png").exists());

@@ -10,14 +10,13 @@
 mod limited;
 use limited::{csail_map, fixtures, mcl_limited, path, refused, shell_available};
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
+use tempfile::TempDir;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mcl-input-bounds-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder of its own under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-input-bounds-{name}-")).tempdir().unwrap()
 }
 
 /// Writes `repeat` copies of `chunk` after `head` to a gzip file, streaming (nothing of that size is held).
@@ -36,7 +35,8 @@ fn a_line_longer_than_the_limit_is_refused_by_localize_and_map() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("line");
+    let tmp = temp_dir("line");
+    let dir = tmp.path();
     let log = dir.join("one-line.clf.gz");
     // 16 MiB of one line ("FLASER 1 1 1 ..."), 16 times the lowered limit of 1 MiB.
     write_gzip(&log, b"FLASER ", &b"1 ".repeat(4096), 2048);
@@ -56,7 +56,8 @@ fn a_log_that_decompresses_beyond_the_limit_is_refused() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("size");
+    let tmp = temp_dir("size");
+    let dir = tmp.path();
     let valid = std::fs::read(fixtures().join("logs/mit-csail-head200.clf")).unwrap();
     let log = dir.join("bomb.clf.gz");
     // Valid scans, 20 copies of the 200-line head of the CSAIL log: more than 4 MB against a limit of 2 MB.
@@ -98,7 +99,8 @@ fn an_image_claiming_more_pixels_than_the_limit_is_refused_from_its_header() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("png");
+    let tmp = temp_dir("png");
+    let dir = tmp.path();
     let png = png_claiming(20_000, 20_000);
     assert!(png.len() < 400);
     std::fs::write(dir.join("big.png"), &png).unwrap();
@@ -129,7 +131,8 @@ fn a_large_parameter_or_map_yaml_file_is_refused_by_text_bytes() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("text");
+    let tmp = temp_dir("text");
+    let dir = tmp.path();
     let params = dir.join("params.yaml");
     std::fs::write(&params, format!("# {}\nalpha1: 0.2\n", "x".repeat(2000))).unwrap();
     let log = path(&fixtures().join("logs/mit-csail-head200.clf"));
@@ -157,7 +160,8 @@ fn dev_zero_as_log_params_map_or_image_is_refused_as_not_a_regular_file() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("zero");
+    let tmp = temp_dir("zero");
+    let dir = tmp.path();
     // A map is recognised by its extension: a link named `.yaml` to /dev/zero.
     let zero_yaml = dir.join("zero.yaml");
     #[cfg(unix)]
@@ -191,7 +195,8 @@ fn a_fifo_as_log_params_or_image_is_refused_without_blocking() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("fifo");
+    let tmp = temp_dir("fifo");
+    let dir = tmp.path();
     let (fifo_log, fifo_png, fifo_params) = (dir.join("fifo.clf"), dir.join("fifo.png"), dir.join("fifo.yaml"));
     if !(mkfifo(&fifo_log) && mkfifo(&fifo_png) && mkfifo(&fifo_params)) {
         return;
@@ -215,7 +220,8 @@ fn a_valid_log_behind_2500_comment_lines_is_recognised() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("comments");
+    let tmp = temp_dir("comments");
+    let dir = tmp.path();
     let valid = std::fs::read_to_string(fixtures().join("logs/csail-corrected-head300.log")).unwrap();
     let log = dir.join("commented.log");
     std::fs::write(&log, format!("{}\n{valid}", "# a comment line of the logger's header\n".repeat(2500))).unwrap();

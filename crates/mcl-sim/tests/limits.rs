@@ -7,13 +7,11 @@
 #[path = "support/limited.rs"]
 mod limited;
 use limited::{csail_map, fixtures, path, refused, shell_available};
-use std::path::PathBuf;
+use tempfile::TempDir;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mcl-limits-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder of its own under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-limits-{name}-")).tempdir().unwrap()
 }
 
 /// [`refused`] for a value above its limit: the message names the flag or key, the value, the limit and the
@@ -33,7 +31,8 @@ fn picture_sizes_above_the_limit_or_zero_are_refused() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("pictures");
+    let tmp = temp_dir("pictures");
+    let dir = tmp.path();
     let traj = dir.join("t.traj");
     std::fs::write(&traj, "# t x y theta\n1.0 0 0 0\n2.0 1 0 0\n").unwrap();
     let (map, out) = (csail_map(), path(&dir.join("out.png")));
@@ -61,7 +60,8 @@ fn particle_counts_above_the_limit_are_refused_from_flags_and_parameter_files() 
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("particles");
+    let tmp = temp_dir("particles");
+    let dir = tmp.path();
     let (log, map, out) = (csail_log(), csail_map(), path(&dir.join("out")));
     let localize = ["localize", "--log", log.as_str(), "--map", map.as_str(), "--quiet"];
     above(
@@ -121,7 +121,8 @@ fn training_scans_and_beams_above_the_limit_are_refused() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("training");
+    let tmp = temp_dir("training");
+    let dir = tmp.path();
     let (log, map, out) = (csail_log(), csail_map(), path(&dir.join("s.tree")));
     let tree = ["tree", "--map", map.as_str(), "--log", log.as_str(), "--out", out.as_str()];
     above(
@@ -163,7 +164,8 @@ fn runs_steps_and_threads_above_the_limit_are_refused() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("runs");
+    let tmp = temp_dir("runs");
+    let dir = tmp.path();
     let out = path(&dir.join("out"));
     let experiment = ["experiment", "noise-sweep", "--quick", "--out", out.as_str()];
     above(&[&experiment[..], &["--runs", "4294967296"]].concat(), "--runs", "4294967296", "1000000", "runs");
@@ -183,7 +185,8 @@ fn mcl_limits_raises_and_lowers_limits_and_a_malformed_setting_is_refused() {
     if !shell_available() {
         return;
     }
-    let dir = temp_dir("override");
+    let tmp = temp_dir("override");
+    let dir = tmp.path();
     let (log, map) = (csail_log(), csail_map());
     let missing = path(&dir.join("missing.yaml"));
     // Raised: a count above the default passes the limit and the command goes on to its next check (here, a map

@@ -7,11 +7,11 @@ use mcl_scenarios::odometry_noise::OdometryNoise;
 use mcl_sim::experiments::noisy_odometry::{load_corrected, noisy_odometry};
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use tempfile::TempDir;
 
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mcl-noisy-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+/// A fresh folder of its own under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-noisy-{name}-")).tempdir().unwrap()
 }
 
 /// The data folder built into the program, written under `dir`.
@@ -22,7 +22,7 @@ fn data(dir: &Path) -> PathBuf {
 #[test]
 fn the_dense_csail_log_passes_through_the_corrected_keyframes() {
     let dir = temp("dense");
-    let data = data(&dir);
+    let data = data(dir.path());
     let (dense, mapped) = load_corrected("csail-dense", &data, false).unwrap();
     let join = mcl_logs::read_join_file(data.join("mit_csail/mit-csail-406scans-raw-vs-corrected.txt")).unwrap();
     // Every raw scan from the first keyframe (raw scan 61) to the last (1916), at 0-based raw indices.
@@ -50,13 +50,13 @@ fn the_dense_csail_log_passes_through_the_corrected_keyframes() {
     // The CSAIL log's times come from the join file (its own timestamps have 6 significant digits).
     let (csail, _) = load_corrected("csail", &data, false).unwrap();
     assert_eq!(csail.times, join.rows.iter().map(|r| r.timestamp).collect::<Vec<_>>());
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }
 
 #[test]
 fn the_simulated_odometry_errs_by_the_stated_law_on_the_real_trajectories() {
     let dir = temp("law");
-    let data = data(&dir);
+    let data = data(dir.path());
     let noise = OdometryNoise::default();
     for name in ["csail", "freiburg-101", "intel"] {
         let (c, _) = load_corrected(name, &data, false).unwrap();
@@ -81,7 +81,7 @@ fn the_simulated_odometry_errs_by_the_stated_law_on_the_real_trajectories() {
         assert_ne!(noisy_odometry(&c, &noise, 1, name, 0).unwrap(), noisy_odometry(&c, &noise, 1, name, 1).unwrap());
         assert_eq!(noisy_odometry(&c, &noise, 1, name, 3).unwrap(), noisy_odometry(&c, &noise, 1, name, 3).unwrap());
     }
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }
 
 fn run_quick(out: &Path, threads: &str) {
@@ -107,7 +107,7 @@ fn value(rows: &[Vec<String>], dataset: &str, algorithm: &str, column: &str) -> 
 #[test]
 fn the_quick_run_tracks_and_reproduces_on_one_and_two_threads() {
     let dir = temp("quick");
-    let (one, two) = (dir.join("one"), dir.join("two"));
+    let (one, two) = (dir.path().join("one"), dir.path().join("two"));
     run_quick(&one, "1");
     run_quick(&two, "2");
     for file in ["noisy-odometry.csv", "noisy-odometry-kidnap.csv"] {
@@ -130,7 +130,7 @@ fn the_quick_run_tracks_and_reproduces_on_one_and_two_threads() {
         assert!(value(&track, ds, "mcl", "median_odometry_rmse_m") > 2.0 * ate, "{ds}");
     }
     // The odometry figure the experiment reports is that of the simulated odometry of runs 0 and 1.
-    let cached = data(&dir.join("cache"));
+    let cached = data(&dir.path().join("cache"));
     let noise = OdometryNoise::default();
     let (c, _) = load_corrected("csail", &cached, true).unwrap();
     let rmse = |r: u64| {
@@ -151,5 +151,5 @@ fn the_quick_run_tracks_and_reproduces_on_one_and_two_threads() {
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(one.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["runs"], 2);
-    std::fs::remove_dir_all(&dir).unwrap();
+    dir.close().unwrap();
 }

@@ -4,13 +4,15 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use tempfile::TempDir;
 
-/// A fresh output folder `…/out` inside a folder of its own, so that the experiment's `cache/` (beside its output
-/// folder) is this test's too.
-fn out_dir(name: &str) -> PathBuf {
-    let root = std::env::temp_dir().join(format!("mcl-real-exp-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    root.join("out")
+/// A fresh output folder `…/out` (not yet created) inside a folder of its own, so that the experiment's `cache/`
+/// (beside its output folder) is this test's too. Returns the folder of its own, which removes both when dropped
+/// (also when the test fails), and the output folder.
+fn out_dir(name: &str) -> (TempDir, PathBuf) {
+    let root = tempfile::Builder::new().prefix(&format!("mcl-real-exp-{name}-")).tempdir().unwrap();
+    let out = root.path().join("out");
+    (root, out)
 }
 
 fn run_quick(name: &str, dir: &Path) -> String {
@@ -62,7 +64,7 @@ fn value(rows: &[Vec<String>], dataset: &str, algorithm: &str, column: &str) -> 
 
 #[test]
 fn real_tracking_quick() {
-    let dir = out_dir("tracking");
+    let (_root, dir) = out_dir("tracking");
     run_quick("real-tracking", &dir);
     let rows = check_files(
         "real-tracking",
@@ -94,7 +96,7 @@ fn real_tracking_quick() {
 
 #[test]
 fn real_global_quick() {
-    let dir = out_dir("global");
+    let (_root, dir) = out_dir("global");
     run_quick("real-global", &dir);
     let rows = check_files(
         "real-global",
@@ -126,7 +128,7 @@ fn real_global_quick() {
 
 #[test]
 fn real_kidnap_quick() {
-    let dir = out_dir("kidnap");
+    let (_root, dir) = out_dir("kidnap");
     run_quick("real-kidnap", &dir);
     let rows = check_files("real-kidnap", &dir, &["dataset", "algorithm", "particles", "runs", "pct_time_over_2m"]);
     for ds in ["csail", "intel"] {

@@ -9,13 +9,13 @@ use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use tempfile::TempDir;
 
 const NAME: &str = "noise-sweep";
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mcl-resume-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A fresh output folder under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-resume-{name}-")).tempdir().unwrap()
 }
 
 fn command(out: &Path) -> Command {
@@ -72,57 +72,59 @@ fn final_files(out: &Path) -> Vec<(String, Vec<u8>)> {
 
 #[test]
 fn a_killed_experiment_resumes_to_the_same_results() {
-    let reference = temp_dir("reference");
-    run_to_completion(&reference);
-    let expected = final_files(&reference);
-    let total = journal_lines(&reference);
+    let reference_tmp = temp_dir("reference");
+    let reference = reference_tmp.path();
+    run_to_completion(reference);
+    let expected = final_files(reference);
+    let total = journal_lines(reference);
     assert!(expected.iter().any(|(n, _)| n == &format!("{NAME}.csv")), "the CSV is written");
     assert!(total >= 20, "only {total} runs");
 
-    let out = temp_dir("killed");
-    let child = command(&out).spawn().expect("spawn mcl");
+    let out_tmp = temp_dir("killed");
+    let out = out_tmp.path();
+    let child = command(out).spawn().expect("spawn mcl");
     // Wait (polling, not a fixed sleep) until a few runs are journaled, then kill.
     let deadline = Instant::now() + Duration::from_secs(300);
-    while journal_lines(&out) < 3 {
+    while journal_lines(out) < 3 {
         assert!(Instant::now() < deadline, "no journal lines after 300 s");
         std::thread::sleep(Duration::from_millis(2));
     }
     kill(child);
-    let done = journal_lines(&out);
+    let done = journal_lines(out);
     assert!(done < total, "the killed run had journaled every run ({done} of {total})");
     assert!(!out.join(format!("{NAME}.csv")).exists(), "no CSV before every run is done");
     // A kill in the middle of an append leaves a torn last line; the resumed run must drop it.
-    let journal = journals(&out).pop().expect("a journal");
+    let journal = journals(out).pop().expect("a journal");
     std::fs::OpenOptions::new().append(true).open(&journal).unwrap().write_all(b"{\"point\":\"mcl/1000/0.").unwrap();
 
-    run_to_completion(&out);
-    assert_eq!(journal_lines(&out), total, "every run journaled once");
-    let got = final_files(&out);
+    run_to_completion(out);
+    assert_eq!(journal_lines(out), total, "every run journaled once");
+    let got = final_files(out);
     assert_eq!(got.iter().map(|(n, _)| n).collect::<Vec<_>>(), expected.iter().map(|(n, _)| n).collect::<Vec<_>>());
     for ((name, a), (_, b)) in got.iter().zip(&expected) {
         assert!(a == b, "{name} of the resumed run differs from the uninterrupted run's");
     }
-    let _ = std::fs::remove_dir_all(&reference);
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
 fn a_second_process_on_a_folder_in_use_is_refused_and_the_first_finishes_whole() {
-    let reference = temp_dir("lock-reference");
-    run_to_completion(&reference);
-    let expected = final_files(&reference);
+    let reference_tmp = temp_dir("lock-reference");
+    let reference = reference_tmp.path();
+    run_to_completion(reference);
+    let expected = final_files(reference);
 
-    let out = temp_dir("locked");
-    let first = command(&out).spawn().expect("spawn mcl");
+    let out_tmp = temp_dir("locked");
+    let out = out_tmp.path();
+    let first = command(out).spawn().expect("spawn mcl");
     let deadline = Instant::now() + Duration::from_secs(300);
-    while journal_lines(&out) < 1 {
+    while journal_lines(out) < 1 {
         assert!(Instant::now() < deadline, "no journal lines after 300 s");
         std::thread::sleep(Duration::from_millis(2));
     }
     // The folder is in use: another results-writing process and a shard are refused at once, writing nothing.
     for extra in [&[][..], &["--shard", "0/2"][..]] {
         let t = Instant::now();
-        let o = command(&out).args(extra).output().expect("run mcl");
+        let o = command(out).args(extra).output().expect("run mcl");
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(1), "{extra:?}: {err}");
         assert!(err.starts_with("error: ") && err.contains("is in use by another process"), "{err}");
@@ -131,11 +133,9 @@ fn a_second_process_on_a_folder_in_use_is_refused_and_the_first_finishes_whole()
     }
     let o = first.wait_with_output().expect("wait");
     assert!(o.status.success(), "the first run failed:\n{}", String::from_utf8_lossy(&o.stderr));
-    let got = final_files(&out);
+    let got = final_files(out);
     assert_eq!(got, expected, "the folder holds the first run's results, whole");
-    assert_eq!(journal_lines(&out), journal_lines(&reference), "every run journaled once");
-    let _ = std::fs::remove_dir_all(&reference);
-    let _ = std::fs::remove_dir_all(&out);
+    assert_eq!(journal_lines(out), journal_lines(reference), "every run journaled once");
 }
 
 /// Checks that every file under a final name in `out` is whole: equal to the reference run's, or for the manifest
@@ -155,25 +155,27 @@ fn check_whole(out: &Path, expected: &[(String, Vec<u8>)]) -> usize {
 
 #[test]
 fn a_kill_while_final_files_are_written_leaves_no_partial_file() {
-    let reference = temp_dir("whole-reference");
-    run_to_completion(&reference);
-    let expected = final_files(&reference);
+    let reference_tmp = temp_dir("whole-reference");
+    let reference = reference_tmp.path();
+    run_to_completion(reference);
+    let expected = final_files(reference);
     // Every run is journaled, so a rerun only rewrites the final files (CSV, figures, summary, manifest): kill it
     // after increasing delays, so that the kills land before, between and during those writes.
-    let out = temp_dir("whole");
-    std::fs::create_dir_all(&out).unwrap();
+    let out_tmp = temp_dir("whole");
+    let out = out_tmp.path();
+    std::fs::create_dir_all(out).unwrap();
     let copy = |from: &Path, to: &Path| {
         std::fs::create_dir_all(to.join("runs")).unwrap();
         for p in journals(from).into_iter().chain([from.join("runs/config.json")]) {
             std::fs::copy(&p, to.join("runs").join(p.file_name().unwrap())).unwrap();
         }
     };
-    copy(&reference, &out);
+    copy(reference, out);
     let started = Instant::now();
-    let o = command(&out).output().unwrap();
+    let o = command(out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rerun = started.elapsed();
-    assert_eq!(check_whole(&out, &expected), expected.len(), "a resumed run writes every final file");
+    assert_eq!(check_whole(out, &expected), expected.len(), "a resumed run writes every final file");
     // Kills spread over 0 to 1.5 times the rerun's duration, until three landed between the first and the last
     // final file (so the check ran on a folder caught in the middle of writing).
     let mut caught_mid_write = 0;
@@ -182,27 +184,25 @@ fn a_kill_while_final_files_are_written_leaves_no_partial_file() {
         if caught_mid_write >= 3 {
             break;
         }
-        let dir = temp_dir(&format!("whole-{k}"));
-        copy(&reference, &dir);
-        let mut child = command(&dir).spawn().unwrap();
+        let tmp = temp_dir(&format!("whole-{k}"));
+        let dir = tmp.path();
+        copy(reference, dir);
+        let mut child = command(dir).spawn().unwrap();
         std::thread::sleep(rerun.mul_f64(1.5 * f64::from(k % 16) / 16.0));
         let _ = child.kill();
         let status = child.wait().unwrap();
-        let present = check_whole(&dir, &expected);
+        let present = check_whole(dir, &expected);
         if status.signal() == Some(9) {
             kills += 1;
             if present > 0 && present < expected.len() {
                 caught_mid_write += 1;
             }
         }
-        let _ = std::fs::remove_dir_all(&dir);
     }
     assert!(
         caught_mid_write > 0,
         "no kill of {kills} landed between the final files' writes (a rerun takes {rerun:?}): the test checked nothing"
     );
-    let _ = std::fs::remove_dir_all(&reference);
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]

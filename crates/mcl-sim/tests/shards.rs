@@ -6,11 +6,11 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use tempfile::TempDir;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mcl-shards-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A fresh output folder under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-shards-{name}-")).tempdir().unwrap()
 }
 
 fn mcl(name: &str, out: &Path, shard: Option<usize>) -> Command {
@@ -74,9 +74,11 @@ fn copy_runs(from: &Path, to: &Path) {
 #[test]
 fn shards_in_separate_folders_merge_into_the_single_run() {
     let name = "noise-sweep";
-    let reference = temp_dir("noise-reference");
-    finish(name, &reference);
-    let base = temp_dir("noise-sharded");
+    let reference_tmp = temp_dir("noise-reference");
+    let reference = reference_tmp.path();
+    finish(name, reference);
+    let base_tmp = temp_dir("noise-sharded");
+    let base = base_tmp.path();
     let folder = |k: usize| base.join(format!("shard{k}"));
     run_shards(name, &folder);
     for k in 0..3 {
@@ -88,23 +90,21 @@ fn shards_in_separate_folders_merge_into_the_single_run() {
         copy_runs(&folder(k), &folder(0));
     }
     finish(name, &folder(0));
-    assert_same(name, &reference, &folder(0));
-    let _ = std::fs::remove_dir_all(&reference);
-    let _ = std::fs::remove_dir_all(&base);
+    assert_same(name, reference, &folder(0));
 }
 
 #[test]
 fn shards_sharing_a_folder_prepare_run_and_merge_into_the_single_run() {
     let name = "kidnap";
-    let reference = temp_dir("kidnap-reference");
-    finish(name, &reference);
-    let shared = temp_dir("kidnap-shared");
+    let reference_tmp = temp_dir("kidnap-reference");
+    let reference = reference_tmp.path();
+    finish(name, reference);
+    let shared_tmp = temp_dir("kidnap-shared");
+    let shared = shared_tmp.path();
     // Round one tunes the baselines (each shard its share of the tuning runs), round two runs the experiment.
-    run_shards(name, &|_| shared.clone());
+    run_shards(name, &|_| shared.to_path_buf());
     assert!(!shared.join(format!("{name}.csv")).exists(), "no results before every shard has run");
-    run_shards(name, &|_| shared.clone());
-    finish(name, &shared);
-    assert_same(name, &reference, &shared);
-    let _ = std::fs::remove_dir_all(&reference);
-    let _ = std::fs::remove_dir_all(&shared);
+    run_shards(name, &|_| shared.to_path_buf());
+    finish(name, shared);
+    assert_same(name, reference, shared);
 }

@@ -1,25 +1,26 @@
 //! `mcl snapshot` draws the particle set of a simulated run after the chosen steps, reproducibly, and refuses bad
 //! flags with a clear error.
 
-use std::path::PathBuf;
+use std::path::Path;
 use std::process::Command;
+use tempfile::TempDir;
 
-fn out_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mcl-snapshot-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+/// A fresh output folder under the system's temporary folder, removed when dropped (also when the test fails).
+fn out_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-snapshot-{name}-")).tempdir().unwrap()
 }
 
-fn snapshot(args: &[&str], out: &PathBuf) -> std::process::Output {
+fn snapshot(args: &[&str], out: &Path) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_mcl")).arg("snapshot").args(args).arg("--out").arg(out).output().expect("run mcl")
 }
 
 #[test]
 fn landmark_snapshots_are_written_for_the_chosen_steps_and_are_reproducible() {
-    let a = out_dir("a");
+    let a_tmp = out_dir("a");
+    let a = a_tmp.path();
     let args =
         ["--scenario", "landmark", "--noise", "0.01", "--particles", "300", "--length", "20", "--steps", "1,5,20"];
-    let out = snapshot(&args, &a);
+    let out = snapshot(&args, a);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     for t in [1, 5, 20] {
         let img = image::open(a.join(format!("step-{t:04}.png"))).expect("picture written");
@@ -29,15 +30,17 @@ fn landmark_snapshots_are_written_for_the_chosen_steps_and_are_reproducible() {
     let errors = std::fs::read_to_string(a.join("errors.csv")).unwrap();
     assert_eq!(errors.lines().count(), 21, "a header and one row per step");
     // The same flags give the same run.
-    let b = out_dir("b");
-    assert!(snapshot(&args, &b).status.success());
+    let b_tmp = out_dir("b");
+    let b = b_tmp.path();
+    assert!(snapshot(&args, b).status.success());
     assert_eq!(errors, std::fs::read_to_string(b.join("errors.csv")).unwrap());
     assert_eq!(std::fs::read(a.join("step-0020.png")).unwrap(), std::fs::read(b.join("step-0020.png")).unwrap());
 }
 
 #[test]
 fn bad_snapshot_flags_are_refused_with_a_message() {
-    let dir = out_dir("bad");
+    let tmp = out_dir("bad");
+    let dir = tmp.path();
     for (args, message) in [
         (vec!["--steps", "0"], "--steps"),
         (vec!["--length", "10", "--steps", "11"], "outside the run"),
@@ -46,7 +49,7 @@ fn bad_snapshot_flags_are_refused_with_a_message() {
         (vec!["--scenario", "ceiling", "--noise", "0.1"], "takes no --noise"),
         (vec!["--scenario", "landmark", "--start", "known"], "takes no --start"),
     ] {
-        let out = snapshot(&args, &dir);
+        let out = snapshot(&args, dir);
         assert!(!out.status.success(), "{args:?} accepted");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(message), "{args:?}: {err}");

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use tempfile::TempDir;
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -17,11 +18,9 @@ fn fixture(rel: &str) -> String {
     repo().join("fixtures").join(rel).display().to_string()
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mcl-trust-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh folder of its own under the system's temporary folder, removed when dropped (also when the test fails).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new().prefix(&format!("mcl-trust-{name}-")).tempdir().unwrap()
 }
 
 /// Runs `mcl`, expects success, returns (stdout, stderr).
@@ -129,9 +128,10 @@ fn grey_walls_map(dir: &Path) -> String {
 
 #[test]
 fn a_map_without_walls_and_a_map_yaml_with_extra_keys_are_warnings() {
-    let dir = temp_dir("maps");
+    let tmp = temp_dir("maps");
+    let dir = tmp.path();
     let log = data("quick/mit-csail-head200.clf.gz");
-    let grey = grey_walls_map(&dir);
+    let grey = grey_walls_map(dir);
     let (_, stderr) = runs(&["localize", "--log", &log, "--map", &grey, "--init", "known:46.5,41,0", "--quiet"]);
     assert!(stderr.contains("occupied cells") && stderr.contains("are the walls drawn in grey"), "{stderr}");
     let (_, stderr) = track_csail(&["--quiet"]);
@@ -154,7 +154,8 @@ fn a_map_without_walls_and_a_map_yaml_with_extra_keys_are_warnings() {
 
 #[test]
 fn a_fixed_no_return_value_is_found_and_read_as_no_return() {
-    let dir = temp_dir("noreturn");
+    let tmp = temp_dir("noreturn");
+    let dir = tmp.path();
     let text = std::fs::read_to_string(fixture("logs/mit-csail-head200.clf")).unwrap();
     // The CSAIL log codes no return as 81.91; a driver that writes 50 m instead.
     let fifty: String = text
@@ -184,7 +185,8 @@ fn wiggle(n: usize, dt: f64, shift: f64) -> Vec<(f64, f64, f64, f64)> {
 
 #[test]
 fn an_ate_far_above_the_rpe_is_a_warning_in_the_output_and_the_json_report() {
-    let dir = temp_dir("frames");
+    let tmp = temp_dir("frames");
+    let dir = tmp.path();
     let reference = trajectory(&dir.join("ref.traj"), &wiggle(100, 0.1, 0.0));
     let shifted = trajectory(&dir.join("shifted.traj"), &wiggle(100, 0.1, 50.0));
     let json = dir.join("report.json").display().to_string();
@@ -203,7 +205,8 @@ fn an_ate_far_above_the_rpe_is_a_warning_in_the_output_and_the_json_report() {
 
 #[test]
 fn a_reference_with_repeated_timestamps_is_paired_by_scan_order_or_refused() {
-    let dir = temp_dir("coarse");
+    let tmp = temp_dir("coarse");
+    let dir = tmp.path();
     // Timestamps printed with 6 significant digits: 1.13486e+09 for every pose.
     let coarse: Vec<_> = wiggle(50, 0.1, 0.0).into_iter().map(|(_, x, y, th)| (1.13486e9, x, y, th)).collect();
     let reference = trajectory(&dir.join("coarse.traj"), &coarse);
@@ -226,7 +229,8 @@ fn a_reference_with_repeated_timestamps_is_paired_by_scan_order_or_refused() {
 
 #[test]
 fn evaluate_reports_the_map_alignment_it_applied_and_tracking_as_tracking() {
-    let dir = temp_dir("alignment");
+    let tmp = temp_dir("alignment");
+    let dir = tmp.path();
     let out = dir.join("h.tum").display().to_string();
     track_csail(&["--quiet", "--out", &out]);
     let reference = data("mit_csail/mit-csail-406scans-raw-vs-corrected.txt");
@@ -245,7 +249,8 @@ fn corrected_logs_carry_no_time_warning_and_scans_that_go_back_do() {
             runs(&["localize", "--log", &data(log), "--map", &map, "--init", "known:46.5,41,0", "--quiet"]);
         assert!(!stderr.contains("earlier than") && !stderr.contains("back in time"), "{log}:\n{stderr}");
     }
-    let dir = temp_dir("order");
+    let tmp = temp_dir("order");
+    let dir = tmp.path();
     let text = std::fs::read_to_string(fixture("logs/mit-csail-head200.clf")).unwrap();
     // Swap the timestamps of two scans: the second goes back in time by about 0.2 s.
     let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
@@ -266,7 +271,8 @@ fn corrected_logs_carry_no_time_warning_and_scans_that_go_back_do() {
 
 #[test]
 fn a_run_that_converges_later_is_reported_as_converged_not_as_tracking() {
-    let dir = temp_dir("converge");
+    let tmp = temp_dir("converge");
+    let dir = tmp.path();
     let reference = trajectory(&dir.join("ref.traj"), &wiggle(100, 0.1, 0.0));
     // 3 m off for the first 2 s, then on the reference.
     let late: Vec<_> = wiggle(100, 0.1, 0.0)
