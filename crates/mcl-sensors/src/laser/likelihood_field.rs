@@ -309,6 +309,10 @@ impl LikelihoodField {
             for k in 0..LANES {
                 idx[k] = index(ax + c * cx[k] - s * cy[k], ay + s * cx[k] + c * cy[k]);
             }
+            // Through memory: built for AVX (`-C target-cpu=native`), the compiler otherwise keeps the eight indices
+            // in one vector register, takes them out one by one and puts the eight loaded values back together
+            // with a chain of inserts, which made that build twice as slow. The additions are the same either way.
+            let idx = std::hint::black_box(idx);
             for k in 0..LANES {
                 acc[k] += table[idx[k] as usize & mask];
             }
