@@ -227,11 +227,9 @@ mod tests {
     use super::*;
     use serde_json::json;
 
-    fn temp_dir(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("mcl-sim-output-{name}-{}", std::process::id()));
-        let _ = fs::remove_dir_all(&d);
-        fs::create_dir_all(&d).unwrap();
-        d
+    /// A fresh folder, removed when the guard is dropped.
+    fn temp_dir(name: &str) -> tempfile::TempDir {
+        tempfile::Builder::new().prefix(&format!("mcl-sim-output-{name}-")).tempdir().unwrap()
     }
 
     fn rec(run: u64, record: serde_json::Value) -> RunRecord {
@@ -240,25 +238,27 @@ mod tests {
 
     #[test]
     fn a_journal_has_one_writer_at_a_time() {
-        let dir = temp_dir("one-writer");
-        let (mut first, _) = Journal::open(&dir, "a").unwrap();
+        let guard = temp_dir("one-writer");
+        let dir = guard.path();
+        let (mut first, _) = Journal::open(dir, "a").unwrap();
         first.append(&rec(0, json!({"error_cm": 1.0}))).unwrap();
-        let e = Journal::open(&dir, "a").err().expect("the journal is locked");
+        let e = Journal::open(dir, "a").err().expect("the journal is locked");
         assert_eq!(e.kind(), io::ErrorKind::WouldBlock);
         assert!(e.to_string().contains("journal-a.jsonl is being appended to by another process"), "{e}");
-        let (_, table) = Journal::open(&dir, "b").expect("another journal of the folder opens");
+        let (_, table) = Journal::open(dir, "b").expect("another journal of the folder opens");
         assert_eq!(table["p"].len(), 1, "and reads the locked one");
         drop(first);
-        let (_, table) = Journal::open(&dir, "a").expect("released when the writer is dropped");
+        let (_, table) = Journal::open(dir, "a").expect("released when the writer is dropped");
         assert_eq!(table["p"].len(), 1, "the record is kept");
-        fs::remove_dir_all(&dir).unwrap();
+        guard.close().unwrap();
     }
 
     #[test]
     fn journal_drops_a_torn_last_line_and_resumes() {
-        let dir = temp_dir("torn");
+        let guard = temp_dir("torn");
+        let dir = guard.path();
         {
-            let (mut j, table) = Journal::open(&dir, "a").unwrap();
+            let (mut j, table) = Journal::open(dir, "a").unwrap();
             assert!(table.is_empty());
             j.append(&rec(0, json!({"error_cm": 1.0}))).unwrap();
             j.append(&rec(1, json!({"error_cm": 3.0}))).unwrap();
@@ -268,11 +268,11 @@ mod tests {
         let mut f = OpenOptions::new().append(true).open(&path).unwrap();
         f.write_all(b"{\"point\":\"p\",\"run\":2,\"record\":{\"error_cm\":4.").unwrap();
         drop(f);
-        let (mut j, table) = Journal::open(&dir, "a").unwrap();
+        let (mut j, table) = Journal::open(dir, "a").unwrap();
         assert_eq!(table["p"].len(), 2);
         j.append(&rec(2, json!({"error_cm": 5.0}))).unwrap();
         drop(j);
-        let (_, table) = Journal::open(&dir, "a").unwrap();
+        let (_, table) = Journal::open(dir, "a").unwrap();
         assert_eq!(table["p"][&2], json!({"error_cm": 5.0}));
         assert_eq!(table["p"].len(), 3);
     }
@@ -287,16 +287,17 @@ mod tests {
 
     #[test]
     fn non_finite_values_survive_the_journal() {
-        let dir = temp_dir("nonfinite");
+        let guard = temp_dir("nonfinite");
+        let dir = guard.path();
         let values = vec![1.5, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0, 1e-310, f64::MAX];
         {
-            let (mut j, _) = Journal::open(&dir, "a").unwrap();
+            let (mut j, _) = Journal::open(dir, "a").unwrap();
             let r = Floats { one: f64::NAN, many: values.clone() };
             j.append(&rec(0, serde_json::to_value(&r).unwrap())).unwrap();
         }
         let text = fs::read_to_string(dir.join("runs/journal-a.jsonl")).unwrap();
         assert!(text.contains(r#"[1.5,"NaN","inf","-inf",-0.0,"#), "{text}");
-        let (_, table) = Journal::open(&dir, "a").unwrap();
+        let (_, table) = Journal::open(dir, "a").unwrap();
         let back: Floats = serde_json::from_value(table["p"][&0].clone()).unwrap();
         assert!(back.one.is_nan());
         assert_eq!(back.many.len(), values.len());
@@ -311,7 +312,8 @@ mod tests {
 
     #[test]
     fn a_bad_line_in_the_middle_hides_nothing_after_it() {
-        let dir = temp_dir("middle");
+        let guard = temp_dir("middle");
+        let dir = guard.path();
         fs::create_dir_all(dir.join("runs")).unwrap();
         // A line of an older format, a line that is not JSON, then a good line, then a torn one.
         let text = concat!(
@@ -322,7 +324,7 @@ mod tests {
             "{\"point\":\"p\",\"run\":3,\"rec"
         );
         fs::write(dir.join("runs/journal-a.jsonl"), text).unwrap();
-        let (mut j, table) = Journal::open(&dir, "a").unwrap();
+        let (mut j, table) = Journal::open(dir, "a").unwrap();
         assert_eq!(table["p"].keys().copied().collect::<Vec<_>>(), vec![0, 2]);
         j.append(&rec(3, json!(4.0))).unwrap();
         drop(j);
@@ -333,19 +335,20 @@ mod tests {
             ),
             "{after}"
         );
-        let (_, table) = Journal::open(&dir, "a").unwrap();
+        let (_, table) = Journal::open(dir, "a").unwrap();
         assert_eq!(table["p"].len(), 3);
     }
 
     #[test]
     fn journals_of_several_processes_merge() {
-        let dir = temp_dir("merge");
-        let (mut a, _) = Journal::open(&dir, "a").unwrap();
-        let (mut b, _) = Journal::open(&dir, "b").unwrap();
+        let guard = temp_dir("merge");
+        let dir = guard.path();
+        let (mut a, _) = Journal::open(dir, "a").unwrap();
+        let (mut b, _) = Journal::open(dir, "b").unwrap();
         a.append(&rec(0, json!(1.0))).unwrap();
         b.append(&rec(1, json!(2.0))).unwrap();
         drop((a, b));
-        let (_, table) = Journal::open(&dir, "c").unwrap();
+        let (_, table) = Journal::open(dir, "c").unwrap();
         assert_eq!(table["p"].keys().copied().collect::<Vec<_>>(), vec![0, 1]);
     }
 }

@@ -181,15 +181,15 @@ impl Drop for OutputLock {
 mod tests {
     use super::*;
 
-    fn temp(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("mcl-lock-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        d
+    /// A fresh folder, removed when the guard is dropped.
+    fn temp(name: &str) -> tempfile::TempDir {
+        tempfile::Builder::new().prefix(&format!("mcl-lock-{name}-")).tempdir().unwrap()
     }
 
     #[test]
     fn results_writers_exclude_each_other_and_shards() {
-        let d = temp("exclusive");
+        let guard = temp("exclusive");
+        let d = guard.path();
         let held = FolderLock::acquire(&d.join("a/b"), None).unwrap();
         assert!(held.path().exists(), "the folder and its parents are created");
         std::fs::write(d.join("a/b/result.csv"), b"x").unwrap();
@@ -201,20 +201,21 @@ mod tests {
         assert!(shard.to_string().contains("running shard 0/2"), "{shard}");
         drop(held);
         assert!(FolderLock::acquire(&d.join("a/b"), None).is_ok(), "released when dropped");
-        std::fs::remove_dir_all(&d).unwrap();
+        guard.close().unwrap();
     }
 
     #[test]
     fn shards_share_the_folder_and_keep_out_a_results_writer() {
-        let d = temp("shared");
-        std::fs::create_dir_all(&d).unwrap();
-        let s0 = FolderLock::acquire(&d, Some(Shard { index: 0, count: 2 })).unwrap();
-        let s1 = FolderLock::acquire(&d, Some(Shard { index: 1, count: 2 })).unwrap();
-        let main = FolderLock::acquire(&d, None).unwrap_err().to_string();
+        let guard = temp("shared");
+        let d = guard.path();
+        std::fs::create_dir_all(d).unwrap();
+        let s0 = FolderLock::acquire(d, Some(Shard { index: 0, count: 2 })).unwrap();
+        let s1 = FolderLock::acquire(d, Some(Shard { index: 1, count: 2 })).unwrap();
+        let main = FolderLock::acquire(d, None).unwrap_err().to_string();
         assert!(main.contains("(shard 0/2)") && main.contains("(shard 1/2)"), "{main}");
         drop((s0, s1));
         let text = {
-            let _main = FolderLock::acquire(&d, None).unwrap();
+            let _main = FolderLock::acquire(d, None).unwrap();
             std::fs::read_to_string(d.join(LOCK_FILE)).unwrap()
         };
         assert_eq!(
@@ -222,25 +223,27 @@ mod tests {
             format!("pid {} (results)\n", std::process::id()),
             "the exclusive holder replaces the records"
         );
-        std::fs::remove_dir_all(&d).unwrap();
+        guard.close().unwrap();
     }
 
     #[test]
     fn a_created_folder_that_received_nothing_is_removed_with_the_lock() {
-        let d = temp("cleanup");
-        let lock = FolderLock::acquire(&d, None).unwrap();
+        let guard = temp("cleanup");
+        let d = &guard.path().join("locked");
+        let lock = FolderLock::acquire(d, None).unwrap();
         drop(lock);
         assert!(!d.exists(), "nothing but the lock was written: the folder is gone");
-        std::fs::create_dir_all(&d).unwrap();
-        drop(FolderLock::acquire(&d, None).unwrap());
+        std::fs::create_dir_all(d).unwrap();
+        drop(FolderLock::acquire(d, None).unwrap());
         assert!(d.join(LOCK_FILE).exists(), "a folder that existed before is left as it is");
-        std::fs::remove_dir_all(&d).unwrap();
+        guard.close().unwrap();
     }
 
     #[test]
     fn an_output_has_one_writer_and_its_lock_file_goes_with_the_lock() {
-        let d = temp("output");
-        std::fs::create_dir_all(&d).unwrap();
+        let guard = temp("output");
+        let d = guard.path();
+        std::fs::create_dir_all(d).unwrap();
         let out = d.join("map.yaml");
         let first = OutputLock::acquire(&out).unwrap();
         assert!(d.join(".map.yaml.lock").exists());
@@ -250,16 +253,17 @@ mod tests {
         drop(first);
         assert!(!d.join(".map.yaml.lock").exists(), "the lock file is removed with the lock");
         assert!(OutputLock::acquire(&out).is_ok());
-        std::fs::remove_dir_all(&d).unwrap();
+        guard.close().unwrap();
     }
 
     #[test]
     fn a_folder_that_cannot_be_created_is_refused() {
-        let d = temp("blocked");
-        std::fs::create_dir_all(&d).unwrap();
+        let guard = temp("blocked");
+        let d = guard.path();
+        std::fs::create_dir_all(d).unwrap();
         std::fs::write(d.join("file"), b"").unwrap();
         let e = format!("{:#}", FolderLock::acquire(&d.join("file/out"), None).unwrap_err());
         assert!(e.contains("creating the output folder") && e.contains("file/out"), "{e}");
-        std::fs::remove_dir_all(&d).unwrap();
+        guard.close().unwrap();
     }
 }

@@ -417,8 +417,8 @@ mod tests {
 
     #[test]
     fn charts_render_to_png_and_svg() {
-        let dir = std::env::temp_dir().join(format!("mcl-sim-plot-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let guard = tempfile::Builder::new().prefix("mcl-sim-plot-").tempdir().unwrap();
+        let dir = guard.path();
         for (log_x, log_y) in [(false, false), (true, false), (true, true)] {
             let chart = LineChart {
                 title: "test".into(),

@@ -319,8 +319,8 @@ mod tests {
 
     #[test]
     fn execute_resumes_and_shards_merge() {
-        let dir = std::env::temp_dir().join(format!("mcl-sim-runner-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let guard = tempfile::Builder::new().prefix("mcl-sim-runner-").tempdir().unwrap();
+        let dir = guard.path();
         let points = vec![Key("a"), Key("b")];
         let calls = AtomicUsize::new(0);
         let f = |k: &Key, r: u64| {
@@ -329,21 +329,21 @@ mod tests {
         };
         let four = |_: &Key| 4;
         let t0: Option<Results<Key, f64>> =
-            execute(&dir, &points, &four, Some(Shard { index: 0, count: 2 }), f).unwrap();
+            execute(dir, &points, &four, Some(Shard { index: 0, count: 2 }), f).unwrap();
         assert_eq!(calls.load(Ordering::SeqCst), 4);
         assert!(t0.is_none(), "half the runs are missing");
         let t1: Results<Key, f64> =
-            execute(&dir, &points, &four, Some(Shard { index: 1, count: 2 }), f).unwrap().unwrap();
+            execute(dir, &points, &four, Some(Shard { index: 1, count: 2 }), f).unwrap().unwrap();
         assert_eq!(calls.load(Ordering::SeqCst), 8);
         assert_eq!(t1.of(&Key("a")).unwrap().len(), 4);
         // Everything is done: a plain run executes nothing and reads the same records.
-        let t2: Results<Key, f64> = execute(&dir, &points, &four, None, f).unwrap().unwrap();
+        let t2: Results<Key, f64> = execute(dir, &points, &four, None, f).unwrap().unwrap();
         assert_eq!(calls.load(Ordering::SeqCst), 8);
         assert_eq!(t1.of(&Key("b")), t2.of(&Key("b")));
         assert_eq!(t2.of(&Key("a")).unwrap()[3], point_hash("a") as f64 % 7.0 + 3.0);
         // More runs than recorded and a run that fails: an error, not a silent gap.
         let five = |_: &Key| 5;
         let fails = |_: &Key, _: u64| -> Result<f64> { Err(anyhow!("not run")) };
-        assert!(execute::<Key, f64, _>(&dir, &points, &five, None, fails).is_err());
+        assert!(execute::<Key, f64, _>(dir, &points, &five, None, fails).is_err());
     }
 }

@@ -567,10 +567,11 @@ mod tests {
         DualTraining::of(&params, laser, log_max_range, 5)
     }
 
-    fn temp_file(name: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("mcl-localizer-dual-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir.join(name)
+    /// A fresh folder (removed when the guard is dropped) and the path of file `name` in it.
+    fn temp_file(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+        let dir = tempfile::Builder::new().prefix("mcl-localizer-dual-").tempdir().unwrap();
+        let path = dir.path().join(name);
+        (dir, path)
     }
 
     /// A log's scan of `laser` at robot pose `x` in `map`: noise-free exact casts through occupied cells, beams
@@ -639,7 +640,7 @@ mod tests {
         let map = mcl_maps::office();
         let t = training("dual_training_scans: 3000\n", laser(), 30.0);
         let (dual, _) = RealDual::train(&map, &t).unwrap();
-        let path = temp_file("office-neighbour.tree");
+        let (_dir, path) = temp_file("office-neighbour.tree");
         dual.save(&path, &map).unwrap();
         let loaded = RealDual::load(&path, &map, &t).unwrap();
         assert_eq!(loaded.fingerprints(&map), dual.fingerprints(&map));
@@ -705,7 +706,7 @@ mod tests {
             let is_grid = matches!(dual.sampler, Either::Right(Either::Left(_)));
             let is_pool = matches!(dual.sampler, Either::Right(Either::Right(_)));
             assert!(if grid { is_grid } else { is_pool }, "{text}");
-            let path = temp_file(if grid { "office-grid.tree" } else { "office-pool.tree" });
+            let (_dir, path) = temp_file(if grid { "office-grid.tree" } else { "office-pool.tree" });
             dual.save(&path, &map).unwrap();
             let loaded = RealDual::load(&path, &map, &t).unwrap();
             assert_eq!(loaded.fingerprints(&map), dual.fingerprints(&map));

@@ -154,47 +154,46 @@ mod tests {
 
     #[test]
     fn limited_reads_refuse_large_files_and_irregular_ones_naming_the_file_and_the_bound() {
-        let dir = std::env::temp_dir().join(format!("mcl-maps-io-limited-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let guard = tempfile::Builder::new().prefix("mcl-maps-io-limited-").tempdir().unwrap();
+        let dir = guard.path();
         let p = dir.join("ten.txt");
         std::fs::write(&p, b"0123456789").unwrap();
         assert_eq!(read_limited(&p, 10, "text_bytes").unwrap(), b"0123456789");
         let e = read_limited(&p, 9, "text_bytes").unwrap_err();
         assert!(matches!(e, MapError::TooLarge { limit: "text_bytes", max: 9, value: Some(10), .. }), "{e:?}");
         assert_eq!(e.to_string(), format!("{}: file size: 10 bytes is above the limit of 9 bytes", p.display()));
-        let e = read_text(&dir, "YAML", 100, "text_bytes").unwrap_err();
+        let e = read_text(dir, "YAML", 100, "text_bytes").unwrap_err();
         assert_eq!(e.to_string(), format!("{}: not a regular file (a folder)", dir.display()));
         let zero = Path::new("/dev/zero");
         if zero.exists() {
             let e = read_limited(zero, 100, "input_bytes").unwrap_err();
             assert_eq!(e.to_string(), "/dev/zero: not a regular file (a character device)");
         }
-        std::fs::remove_dir_all(&dir).unwrap();
+        guard.close().unwrap();
     }
 
     #[test]
     fn atomic_write_replaces_and_leaves_no_temporary_file() {
-        let dir = std::env::temp_dir().join(format!("mcl-maps-io-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let guard = tempfile::Builder::new().prefix("mcl-maps-io-").tempdir().unwrap();
+        let dir = guard.path();
         let target = dir.join("a.txt");
         write_atomic(&target, b"one").unwrap();
         write_atomic(&target, b"two").unwrap();
         assert_eq!(std::fs::read(&target).unwrap(), b"two");
-        let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let names: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, vec![std::ffi::OsString::from("a.txt")]);
         let missing = dir.join("no/such/folder/b.txt");
         let err = write_atomic(&missing, b"x").unwrap_err();
         assert!(err.to_string().contains("no/such/folder/b.txt"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
+        guard.close().unwrap();
     }
 
     /// Regression: the temporary name was the process id alone, so two threads writing one file shared a temporary
     /// file, and a rename could publish the other thread's half-written bytes.
     #[test]
     fn concurrent_writers_of_one_file_never_publish_a_mixture() {
-        let dir = std::env::temp_dir().join(format!("mcl-maps-io-concurrent-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let guard = tempfile::Builder::new().prefix("mcl-maps-io-concurrent-").tempdir().unwrap();
+        let dir = guard.path();
         let p = dir.join("x.csv");
         let contents: Vec<Vec<u8>> = (0..4u8).map(|k| vec![b'a' + k; 200_000 + k as usize]).collect();
         atomic_write(&p, &contents[0]).unwrap();
@@ -215,8 +214,8 @@ mod tests {
             });
         });
         assert!(contents.contains(&std::fs::read(&p).unwrap()));
-        let leftovers = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).count();
+        let leftovers = std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()).count();
         assert_eq!(leftovers, 1, "no temporary file is left behind");
-        std::fs::remove_dir_all(&dir).unwrap();
+        guard.close().unwrap();
     }
 }

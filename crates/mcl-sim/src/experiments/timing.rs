@@ -878,10 +878,11 @@ mod tests {
 
     #[test]
     fn shards_are_refused_before_any_work() {
+        let guard = tempfile::Builder::new().prefix("mcl-timing-shard-").tempdir().unwrap();
         let args = ExperimentArgs {
             quick: true,
             shard: Some(mcl_harness::runner::Shard { index: 0, count: 2 }),
-            out: Some(std::env::temp_dir().join(format!("mcl-timing-shard-{}", std::process::id()))),
+            out: Some(guard.path().join("out")),
             ..Default::default()
         };
         let err = mcl_harness::run::<Timing>(&args, &args.settings("timing")).unwrap_err().to_string();
