@@ -208,7 +208,6 @@ mod tests {
     fn shards_share_the_folder_and_keep_out_a_results_writer() {
         let guard = temp("shared");
         let d = guard.path();
-        std::fs::create_dir_all(d).unwrap();
         let s0 = FolderLock::acquire(d, Some(Shard { index: 0, count: 2 })).unwrap();
         let s1 = FolderLock::acquire(d, Some(Shard { index: 1, count: 2 })).unwrap();
         let main = FolderLock::acquire(d, None).unwrap_err().to_string();
@@ -243,7 +242,6 @@ mod tests {
     fn an_output_has_one_writer_and_its_lock_file_goes_with_the_lock() {
         let guard = temp("output");
         let d = guard.path();
-        std::fs::create_dir_all(d).unwrap();
         let out = d.join("map.yaml");
         let first = OutputLock::acquire(&out).unwrap();
         assert!(d.join(".map.yaml.lock").exists());
@@ -260,7 +258,6 @@ mod tests {
     fn a_folder_that_cannot_be_created_is_refused() {
         let guard = temp("blocked");
         let d = guard.path();
-        std::fs::create_dir_all(d).unwrap();
         std::fs::write(d.join("file"), b"").unwrap();
         let e = format!("{:#}", FolderLock::acquire(&d.join("file/out"), None).unwrap_err());
         assert!(e.contains("creating the output folder") && e.contains("file/out"), "{e}");

@@ -32,6 +32,14 @@ fn run_to_completion(out: &Path) {
     assert!(o.status.success(), "mcl experiment {NAME} failed:\n{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// An uninterrupted run in a fresh folder `name`: the folder (removed when dropped) and its final files.
+fn reference_run(name: &str) -> (TempDir, Vec<(String, Vec<u8>)>) {
+    let dir = temp_dir(name);
+    run_to_completion(dir.path());
+    let files = final_files(dir.path());
+    (dir, files)
+}
+
 /// The journal files of an output folder.
 fn journals(out: &Path) -> Vec<PathBuf> {
     let Ok(entries) = std::fs::read_dir(out.join("runs")) else { return Vec::new() };
@@ -72,10 +80,8 @@ fn final_files(out: &Path) -> Vec<(String, Vec<u8>)> {
 
 #[test]
 fn a_killed_experiment_resumes_to_the_same_results() {
-    let reference_tmp = temp_dir("reference");
+    let (reference_tmp, expected) = reference_run("reference");
     let reference = reference_tmp.path();
-    run_to_completion(reference);
-    let expected = final_files(reference);
     let total = journal_lines(reference);
     assert!(expected.iter().any(|(n, _)| n == &format!("{NAME}.csv")), "the CSV is written");
     assert!(total >= 20, "only {total} runs");
@@ -108,10 +114,8 @@ fn a_killed_experiment_resumes_to_the_same_results() {
 
 #[test]
 fn a_second_process_on_a_folder_in_use_is_refused_and_the_first_finishes_whole() {
-    let reference_tmp = temp_dir("lock-reference");
+    let (reference_tmp, expected) = reference_run("lock-reference");
     let reference = reference_tmp.path();
-    run_to_completion(reference);
-    let expected = final_files(reference);
 
     let out_tmp = temp_dir("locked");
     let out = out_tmp.path();
@@ -155,15 +159,12 @@ fn check_whole(out: &Path, expected: &[(String, Vec<u8>)]) -> usize {
 
 #[test]
 fn a_kill_while_final_files_are_written_leaves_no_partial_file() {
-    let reference_tmp = temp_dir("whole-reference");
+    let (reference_tmp, expected) = reference_run("whole-reference");
     let reference = reference_tmp.path();
-    run_to_completion(reference);
-    let expected = final_files(reference);
     // Every run is journaled, so a rerun only rewrites the final files (CSV, figures, summary, manifest): kill it
     // after increasing delays, so that the kills land before, between and during those writes.
     let out_tmp = temp_dir("whole");
     let out = out_tmp.path();
-    std::fs::create_dir_all(out).unwrap();
     let copy = |from: &Path, to: &Path| {
         std::fs::create_dir_all(to.join("runs")).unwrap();
         for p in journals(from).into_iter().chain([from.join("runs/config.json")]) {

@@ -353,7 +353,7 @@ fn checks(rows: &[Row]) -> Vec<Check> {
 
 impl NoisyOdometry {
     /// Run `r` of `point`, as the experiment runs it, telling `observer` about every filter update (the
-    /// `excursion` example prints the updates around a run's largest error).
+    /// `excursion` example prints the updates around a run's first error above 1 m).
     pub fn replay(&self, point: &NoisyPoint, r: u64, observer: &mut dyn RunObserver) -> Result<Record> {
         let p = &point.real;
         let c = self.data.get(&p.dataset).ok_or_else(|| anyhow!("dataset `{}` is not loaded", p.dataset))?;
