@@ -516,10 +516,48 @@ impl BeliefTree {
         if y.len() != n || theta.len() != n || out.len() != n {
             return Err(BeliefTreeError::LengthMismatch);
         }
-        for i in 0..n {
-            out[i] = self.log_density(&Pose2 { x: x[i], y: y[i], theta: theta[i] });
+        // Eight descents in lock step: their node loads are independent, so they overlap instead of forming one
+        // chain of dependent loads per pose. Each finds the leaf `locate` finds, so the values are the same.
+        const LANES: usize = 8;
+        let mut start = 0;
+        while start < n {
+            let len = LANES.min(n - start);
+            let mut p = [[0.0f64; 3]; LANES];
+            let mut inside = [false; LANES];
+            for k in 0..len {
+                let i = start + k;
+                let q = [x[i], y[i], wrap_angle(theta[i])];
+                inside[k] = self.root.contains(q);
+                // A pose outside the root box descends from the root's lower corner instead (its density is 0).
+                p[k] = if inside[k] { q } else { self.root.min };
+            }
+            let leaves = self.locate_lanes(&p);
+            for k in 0..len {
+                out[start + k] = if inside[k] { self.nodes[leaves[k]].a.ln() } else { f64::NEG_INFINITY };
+            }
+            start += len;
         }
         Ok(())
+    }
+
+    /// [`BeliefTree::locate`] for several points at once; a lane that reached its leaf stays there.
+    #[inline]
+    fn locate_lanes<const L: usize>(&self, p: &[[f64; 3]; L]) -> [usize; L] {
+        let mut i = [0usize; L];
+        loop {
+            let mut moved = false;
+            for k in 0..L {
+                let n = &self.nodes[i[k]];
+                let internal = n.dim != LEAF;
+                let d = usize::from(n.dim).min(2);
+                let child = n.left as usize + usize::from(p[k][d] >= n.a);
+                i[k] = if internal { child } else { i[k] };
+                moved |= internal;
+            }
+            if !moved {
+                return i;
+            }
+        }
     }
 
     /// Draws a pose from b: the prior with probability ε, otherwise a leaf by weighted descent (one coin flip per

@@ -424,6 +424,19 @@ fn rebuild_is_deterministic_and_batch_queries_agree() {
         assert_eq!(v, t.log_density(&Pose2::new(points.x[i], points.y[i], points.t[i])));
     }
     assert_eq!(t.log_density(&Pose2::new(-1.0, 0.0, 0.0)), f64::NEG_INFINITY);
+    // A batch whose length is no multiple of the lanes, mixing poses inside, outside, NaN and unwrapped headings.
+    let (mut xs, mut ys, mut ts) = (points.x[..11].to_vec(), points.y[..11].to_vec(), points.t[..11].to_vec());
+    xs.extend([-1.0, f64::NAN, points.x[3]]);
+    ys.extend([0.0, 0.0, points.y[3]]);
+    ts.extend([0.0, 0.0, points.t[3] + 4.0 * std::f64::consts::PI]);
+    let mut mixed = vec![0.0; xs.len()];
+    t.log_density_batch(&xs, &ys, &ts, &mut mixed).unwrap();
+    for (i, &v) in mixed.iter().enumerate() {
+        assert_eq!(v.to_bits(), t.log_density(&Pose2::new(xs[i], ys[i], ts[i])).to_bits(), "pose {i}");
+    }
+    assert_eq!(mixed[11], f64::NEG_INFINITY);
+    assert_eq!(mixed[12], f64::NEG_INFINITY);
+    assert!(mixed[13].is_finite());
     assert!(t.log_density_batch(&points.x, &points.y, &points.t, &mut out[1..]).is_err());
 }
 

@@ -420,8 +420,8 @@ impl BearingDualSampler {
         -(self.arena.area() * TAU).ln()
     }
 
-    /// Density of one detection's component at a pose.
-    fn component_density(&self, det: &Detection, pose: &Pose2) -> f64 {
+    /// Density of one detection's component at a pose whose heading has the given sine and cosine.
+    fn component_density(&self, det: &Detection, pose: &Pose2, sin: f64, cos: f64) -> f64 {
         let l = self.camera.landmarks[det.landmark];
         let p = pose.position();
         if !self.arena.contains(p)
@@ -430,7 +430,8 @@ impl BearingDualSampler {
         {
             return 0.0;
         }
-        let (beta, _) = self.camera.bearing_of(pose, det.landmark);
+        let (fx, fy, _) = self.camera.in_robot_frame(pose.x, pose.y, sin, cos, det.landmark);
+        let beta = fastmath::atan2(fy, fx);
         if beta.abs() > self.camera.half_fov {
             return 0.0;
         }
@@ -508,7 +509,9 @@ impl DualSampler for BearingDualSampler {
                 f64::NEG_INFINITY
             });
         }
-        let sum: f64 = prepared.detections.iter().map(|d| self.component_density(d, pose)).sum();
+        // The heading's sine and cosine once per pose, not once per detection.
+        let (sin, cos) = fastmath::sin_cos(pose.theta);
+        let sum: f64 = prepared.detections.iter().map(|d| self.component_density(d, pose, sin, cos)).sum();
         Some((sum / prepared.detections.len() as f64).ln())
     }
 }

@@ -924,6 +924,7 @@ impl ParticleFilter {
                     const BATCH: usize = 64;
                     let mut from_buf = [[0.0f64; BATCH]; 3];
                     let mut to_buf = [[0.0f64; BATCH]; 3];
+                    let mut log_b_buf = [0.0f64; BATCH];
                     for (i, (w, aux)) in w.iter_mut().zip(aux.iter_mut()).enumerate() {
                         let k = i % BATCH;
                         if approach == DualApproach::Three && k == 0 {
@@ -942,6 +943,7 @@ impl ParticleFilter {
                                     rng,
                                 );
                             }
+                            tree_log_densities(tree, [&fx[..n], &fy[..n], &ft[..n]], &mut log_b_buf[..n]);
                         }
                         let to = if approach == DualApproach::Three {
                             Pose2 { x: to_buf[0][k], y: to_buf[1][k], theta: to_buf[2][k] }
@@ -954,10 +956,7 @@ impl ParticleFilter {
                                 (*w, density.map_or(f64::NEG_INFINITY, |m| m.log_density(&to, &poses.get(i), action)))
                             }
                             DualApproach::Two => (slot_prior, tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&to))),
-                            DualApproach::Three => {
-                                let from = Pose2 { x: from_buf[0][k], y: from_buf[1][k], theta: from_buf[2][k] };
-                                (slot_prior, tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&from)))
-                            }
+                            DualApproach::Three => (slot_prior, log_b_buf[k]),
                         };
                         let log_q = match weighting {
                             UsedWeighting::Constant(_) => f64::NAN,
@@ -987,10 +986,13 @@ impl ParticleFilter {
             let (x, y, th, w) = self.set.arrays_mut();
             let (x, y, th, w) = (&x[r.clone()], &y[r.clone()], &th[r.clone()], &mut w[r]);
             w.par_chunks_mut(CHUNK).enumerate().for_each(|(k, w)| {
+                let c = k * CHUNK..k * CHUNK + w.len();
+                let mut log_b = [0.0f64; CHUNK];
+                tree_log_densities(tree, [&x[c.clone()], &y[c.clone()], &th[c]], &mut log_b[..w.len()]);
                 for (j, w) in w.iter_mut().enumerate() {
                     let i = k * CHUNK + j;
                     let p = Pose2 { x: x[i], y: y[i], theta: th[i] };
-                    let b = tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&p));
+                    let b = log_b[j];
                     let q = dual.log_density(dprep, &p).unwrap_or(f64::NEG_INFINITY);
                     let v = *w + b - log_add_exp(log_1m_phi + b, log_phi + q);
                     *w = if v.is_nan() || v == f64::INFINITY { f64::NEG_INFINITY } else { v };
@@ -1257,9 +1259,9 @@ fn propagate_balanced<M: MotionModel, D: DualSampler>(
         for i in 0..n {
             let p = poses.get(i);
             (from[0][i], from[1][i], from[2][i]) = (p.x, p.y, p.theta);
-            if approach == DualApproach::Three {
-                log_l[i] = tree.map_or(f64::NEG_INFINITY, |t| t.log_density(&p));
-            }
+        }
+        if approach == DualApproach::Three {
+            tree_log_densities(tree, [&from[0][..n], &from[1][..n], &from[2][..n]], &mut log_l[..n]);
         }
         motion.sample(action, poses.reborrow(), rng);
         for (i, w) in w.iter_mut().enumerate() {
@@ -1273,6 +1275,16 @@ fn propagate_balanced<M: MotionModel, D: DualSampler>(
             *w = if v.is_nan() || v == f64::INFINITY { f64::NEG_INFINITY } else { v };
         }
     });
+}
+
+/// `ln b` of the belief tree at each pose of `[x, y, θ]` (−∞ everywhere without a tree), a batch at a time.
+fn tree_log_densities(tree: Option<&BeliefTree>, [x, y, th]: [&[f64]; 3], out: &mut [f64]) {
+    match tree.map(|t| t.log_density_batch(x, y, th, out)) {
+        Some(Ok(())) => {}
+        // No tree, or slices of unequal length (not produced here): the density is unknown, so nothing is owed to
+        // the belief.
+        _ => out.fill(f64::NEG_INFINITY),
+    }
 }
 
 /// Moves `k` uniformly chosen slots to the end of the set (partial Fisher–Yates), so that the last `k` slots are a
