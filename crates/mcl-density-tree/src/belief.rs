@@ -766,23 +766,41 @@ const MEDIAN_SAMPLE: usize = 15;
 fn median_estimate<S: Samples>(items: &S, dim: usize) -> f64 {
     let n = items.len();
     let k = n.min(MEDIAN_SAMPLE);
-    let mut buf = [0.0f64; MEDIAN_SAMPLE];
-    for (j, v) in buf[..k].iter_mut().enumerate() {
+    // Unused places hold +∞, so the first k places of the sorted array are the k values in order.
+    let mut v = [f64::INFINITY; MEDIAN_SAMPLE];
+    for (j, v) in v[..k].iter_mut().enumerate() {
         *v = items.coord(j * n / k, dim);
     }
-    // Insertion sort of at most 15 finite values: cheaper than a general selection at this size, and the median
-    // of the same values is the same number.
-    let b = &mut buf[..k];
-    for i in 1..k {
-        let v = b[i];
-        let mut j = i;
-        while j > 0 && b[j - 1] > v {
-            b[j] = b[j - 1];
-            j -= 1;
-        }
-        b[j] = v;
-    }
-    b[k / 2]
+    // A sorting network: a fixed sequence of compare-exchanges without data-dependent branches. The insertion sort
+    // it replaces mispredicted about one branch per value, which made the median the build's largest single cost
+    // at m = 10³. Any sort puts the same number at place k / 2.
+    sort_15(&mut v);
+    v[k / 2]
+}
+
+/// Compare-exchanges at fixed places, written out so that the array lives in registers.
+macro_rules! compare_exchange {
+    ($v:ident; $(($i:literal, $j:literal)),* $(,)?) => {
+        $({
+            let (a, b) = ($v[$i], $v[$j]);
+            // Plain comparisons (the values are finite or +∞) compile to minsd/maxsd.
+            ($v[$i], $v[$j]) = if b < a { (b, a) } else { (a, b) };
+        })*
+    };
+}
+
+/// Sorts 15 values: Batcher's odd–even merge sort of 16 places less the four compare-exchanges with place 15 (a
+/// 16th place would hold +∞ throughout, so those never exchange); 59 compare-exchanges, checked exhaustively on 0/1
+/// inputs in the tests.
+#[inline]
+fn sort_15(v: &mut [f64; MEDIAN_SAMPLE]) {
+    compare_exchange!(v;
+        (0, 1), (2, 3), (0, 2), (1, 3), (1, 2), (4, 5), (6, 7), (4, 6), (5, 7), (5, 6), (0, 4), (2, 6), (2, 4), (1, 5),
+        (3, 7), (3, 5), (1, 2), (3, 4), (5, 6), (8, 9), (10, 11), (8, 10), (9, 11), (9, 10), (12, 13), (12, 14),
+        (13, 14), (8, 12), (10, 14), (10, 12), (9, 13), (11, 13), (9, 10), (11, 12), (13, 14), (0, 8), (4, 12), (4, 8),
+        (2, 10), (6, 14), (6, 10), (2, 4), (6, 8), (10, 12), (1, 9), (5, 13), (5, 9), (3, 11), (7, 11), (3, 5), (7, 9),
+        (11, 13), (1, 2), (3, 4), (5, 6), (7, 8), (9, 10), (11, 12), (13, 14),
+    );
 }
 
 /// Reorders the samples so that those with coordinate `dim` below `split` come first (in their previous order);
@@ -999,6 +1017,32 @@ impl Samples for SoaSamples<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_median_network_sorts_fifteen_places() {
+        // The 0/1 principle: a comparator network that sorts every 0/1 input sorts every input.
+        for bits in 0u32..1 << 15 {
+            let mut v: [f64; 15] = std::array::from_fn(|i| f64::from((bits >> i) & 1));
+            sort_15(&mut v);
+            assert!(v.is_sorted(), "input {bits:015b} gave {v:?}");
+        }
+        // The estimate is the middle one of the evenly spaced values, for every node size up to and beyond 15.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        for n in 1..40usize {
+            let x: Vec<f64> = (0..n)
+                .map(|_| {
+                    state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                    (state >> 11) as f64 / (1u64 << 53) as f64 * 10.0
+                })
+                .collect();
+            let mut items: Vec<Item> = x.iter().map(|&v| Item { p: [v, 0.0, 0.0], w: 1.0 }).collect();
+            let samples = ItemSamples { items: &mut items, scale: WeightScale::new(n as f64, n) };
+            let k = n.min(MEDIAN_SAMPLE);
+            let mut picked: Vec<f64> = (0..k).map(|j| x[j * n / k]).collect();
+            picked.sort_by(f64::total_cmp);
+            assert_eq!(median_estimate(&samples, 0), picked[k / 2], "n = {n}");
+        }
+    }
 
     #[test]
     fn bad_config_is_refused() {
