@@ -274,19 +274,55 @@ impl CompressedRangeTable {
     /// A bin out of range reads as the maximum range.
     #[inline(always)]
     pub fn range_grid(&self, g: Point2, bin: usize) -> f64 {
-        let max_range = self.config.max_range;
-        let Some(set) = self.bins.get(bin) else { return max_range };
-        let reversed = set.reversed;
+        self.finish(self.locate(g, bin))
+    }
+
+    /// [`CompressedRangeTable::range_grid`] from one point along several bins, `out[i]` along `bins[i]`: the lane
+    /// offsets of a batch of bins are read before any of their lanes is searched, so that the cache misses of the
+    /// look-ups overlap instead of following one another. The values are those of `range_grid`, bin by bin.
+    ///
+    /// # Panics
+    /// If `bins` and `out` differ in length (a caller bug).
+    #[inline]
+    pub fn ranges_grid(&self, g: Point2, bins: &[usize], out: &mut [f64]) {
+        assert_eq!(bins.len(), out.len(), "ranges_grid: bins and out differ in length");
+        const BATCH: usize = 16;
+        let mut found = [Lookup::MaxRange; BATCH];
+        for (bins, out) in bins.chunks(BATCH).zip(out.chunks_mut(BATCH)) {
+            for (f, &bin) in found.iter_mut().zip(bins) {
+                *f = self.locate(g, bin);
+            }
+            for (o, &f) in out.iter_mut().zip(&found) {
+                *o = self.finish(f);
+            }
+        }
+    }
+
+    /// The first half of a look-up: the point's lane for the bin (its interval offsets) and its along-lane
+    /// position.
+    #[inline(always)]
+    fn locate(&self, g: Point2, bin: usize) -> Lookup {
+        let Some(set) = self.bins.get(bin) else { return Lookup::MaxRange };
         let s = g.y * set.dx - g.x * set.dy - set.s_min;
         // Points of the grid have 0 ≤ s < n_lanes; truncation is the floor there, and the clamp keeps points on
         // the last edge in the last lane.
         let lane = if s > 0.0 { (s as u32).min(set.n_lanes - 1) } else { 0 };
         let k = (set.first_lane + lane) as usize;
-        let (Some(&lo), Some(&hi)) = (self.lane_start.get(k), self.lane_start.get(k + 1)) else { return max_range };
+        let (Some(&lo), Some(&hi)) = (self.lane_start.get(k), self.lane_start.get(k + 1)) else {
+            return Lookup::MaxRange;
+        };
+        let a = ((g.x * set.dx + g.y * set.dy - set.a_min) * self.inv_quantum).clamp(0.0, CODE_MAX);
+        Lookup::Lane { lo, hi, a, reversed: set.reversed }
+    }
+
+    /// The second half of a look-up: the search of the lane and the range in metres.
+    #[inline(always)]
+    fn finish(&self, found: Lookup) -> f64 {
+        let max_range = self.config.max_range;
+        let Lookup::Lane { lo, hi, a, reversed } = found else { return max_range };
         let (lo, hi) = (lo as usize, hi as usize);
         let Some(lane) = self.codes.get(2 * lo..2 * hi) else { return max_range };
         let (starts, ends) = lane.split_at(hi - lo);
-        let a = ((g.x * set.dx + g.y * set.dy - set.a_min) * self.inv_quantum).clamp(0.0, CODE_MAX);
         // ⌊a⌋ (truncation, a ≥ 0).
         let t = a as u16;
         let codes = if !reversed {
@@ -338,6 +374,14 @@ impl CompressedRangeTable {
         }
         h.finish()
     }
+}
+
+/// A look-up between its two halves: the lane's interval offsets and the along-lane position, or the maximum range
+/// (a bin or lane outside the table).
+#[derive(Clone, Copy, Debug)]
+enum Lookup {
+    MaxRange,
+    Lane { lo: u32, hi: u32, a: f64, reversed: bool },
 }
 
 /// How many of the sorted `codes` are at most `t`.
@@ -537,6 +581,32 @@ mod tests {
     /// Every look-up is the exact cast from the point's foot on its lane's centre line (or from a point within half
     /// a quantum of it along the heading), up to a quantum, for odd and even bin counts and every ray-cast
     /// configuration; points not in free cells give 0.
+    #[test]
+    fn batched_look_ups_equal_single_ones() {
+        let g = box_map();
+        let cfg = RangeTableConfig { angle_bins: 90, max_range: 3.0, ..Default::default() };
+        let t = CompressedRangeTable::build(&g, &cfg).unwrap();
+        let mut walls = 0;
+        // Every bin, bins outside the table, and batches of no multiple of the batch size, from points inside and
+        // outside the grid.
+        let bins: Vec<usize> = (0..90).chain([90, 1000, usize::MAX]).chain((0..90).rev()).collect();
+        for i in 0..200u64 {
+            let u = (i as f64 * 0.618_033_988_749_895).fract() * 1.2 - 0.1;
+            let v = (i as f64 * 0.754_877_666_246_693).fract() * 1.2 - 0.1;
+            let p = Point2::new(u * 40.0, v * 24.0);
+            for len in [0, 1, 15, 16, 17, 63, bins.len()] {
+                let mut out = vec![f64::NAN; len];
+                t.ranges_grid(p, &bins[..len], &mut out);
+                for (&b, &r) in bins[..len].iter().zip(&out) {
+                    assert_eq!(r.to_bits(), t.range_grid(p, b).to_bits(), "bin {b} from {p:?}");
+                    walls += usize::from(r > 0.0 && r < 3.0);
+                }
+            }
+        }
+        // Most of these look-ups meet a wall (neither zero nor the maximum range).
+        assert!(walls > 30_000, "{walls}");
+    }
+
     #[test]
     fn look_ups_are_exact_casts_from_the_lane_foot() {
         let g = box_map();

@@ -40,6 +40,7 @@ use mcl_geometry::{
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
+use std::ops::Range;
 use std::sync::Arc;
 
 /// The z_short used by [`BeamModelParams::at_noise_level`] (and the sonar's): a fixed 5% of unexpected short
@@ -429,32 +430,40 @@ impl BeamModel {
             let base = pose.theta * nb / TAU + 0.5 + 2.0 * nb;
             let fast_bins = pose.theta.abs() <= TAU;
             let (hb, h) = (&prepared.heading_bins, &prepared.heading);
-            return self.sum_blocks(prepared, |i| {
-                let b = if fast_bins { shifted_bin(base, hb[i], bins) } else { ct.bin_of(pose.theta + h[i]) };
-                ct.range_grid(g0, b)
+            let mut b = [0usize; BLOCK];
+            return self.sum_blocks(prepared, |beams, out| {
+                let b = &mut b[..beams.len()];
+                for (b, i) in b.iter_mut().zip(beams) {
+                    *b = if fast_bins { shifted_bin(base, hb[i], bins) } else { ct.bin_of(pose.theta + h[i]) };
+                }
+                ct.ranges_grid(g0, b, out);
             });
         }
         let g0 = self.mask.geometry().world_to_grid(sensor);
         let (dx, dy) = (&prepared.dir_x, &prepared.dir_y);
-        self.sum_blocks(prepared, |i| {
-            self.mask.cast_grid(g0, Point2::new(c * dx[i] - s * dy[i], s * dx[i] + c * dy[i]), max_range)
+        self.sum_blocks(prepared, |beams, out| {
+            for (o, i) in out.iter_mut().zip(beams) {
+                *o = self.mask.cast_grid(g0, Point2::new(c * dx[i] - s * dy[i], s * dx[i] + c * dy[i]), max_range);
+            }
         })
     }
 
-    /// `Σᵢ ln p(oᵢ | gᵢ)` over the prepared beams with `gᵢ = range(i)`, evaluated in blocks of [`BLOCK`] beams by
-    /// [`Mixture::log_density_block`] (the on-line and compressed-table paths).
+    /// `Σᵢ ln p(oᵢ | gᵢ)` over the prepared beams, evaluated in blocks of [`BLOCK`] beams by
+    /// [`Mixture::log_density_block`] (the on-line and compressed-table paths); `ranges(beams, out)` writes the
+    /// expected ranges `gᵢ` of a block of beams.
     #[inline(always)]
-    fn sum_blocks(&self, prepared: &PreparedBeams, mut range: impl FnMut(usize) -> f64) -> f64 {
+    fn sum_blocks(&self, prepared: &PreparedBeams, mut ranges: impl FnMut(Range<usize>, &mut [f64])) -> f64 {
         let n = prepared.len();
         let t32 = &prepared.terms32;
-        let (mut g, mut d) = ([0.0f32; BLOCK], [0.0f32; BLOCK]);
+        let (mut g, mut d, mut r) = ([0.0f32; BLOCK], [0.0f32; BLOCK], [0.0f64; BLOCK]);
         let mut sum = 0.0;
         let mut start = 0;
         while start < n {
             let end = (start + BLOCK).min(n);
-            let (gb, db) = (&mut g[..end - start], &mut d[..end - start]);
-            for (k, ((gk, dk), t)) in gb.iter_mut().zip(db.iter_mut()).zip(&prepared.terms[start..end]).enumerate() {
-                let r = range(start + k);
+            let (gb, db, rb) = (&mut g[..end - start], &mut d[..end - start], &mut r[..end - start]);
+            ranges(start..end, rb);
+            for ((gk, dk), (t, &r)) in gb.iter_mut().zip(db.iter_mut()).zip(prepared.terms[start..end].iter().zip(&*rb))
+            {
                 *gk = r as f32;
                 *dk = (t.z - r) as f32;
             }
