@@ -1256,9 +1256,10 @@ fn propagate_balanced<M: MotionModel, D: DualSampler>(
         // The ancestors, and for approach 3 the tree's density at them, before the motion overwrites them.
         let mut from = [[0.0f64; CHUNK]; 3];
         let mut log_l = [0.0f64; CHUNK];
-        for i in 0..n {
+        let [fx, fy, ft] = &mut from;
+        for (i, ((x, y), t)) in fx[..n].iter_mut().zip(&mut fy[..n]).zip(&mut ft[..n]).enumerate() {
             let p = poses.get(i);
-            (from[0][i], from[1][i], from[2][i]) = (p.x, p.y, p.theta);
+            (*x, *y, *t) = (p.x, p.y, p.theta);
         }
         if approach == DualApproach::Three {
             tree_log_densities(tree, [&from[0][..n], &from[1][..n], &from[2][..n]], &mut log_l[..n]);
