@@ -265,20 +265,30 @@ impl SonarModel {
         let centre = table.bin_of(heading);
         let half = self.half_cone_bins.min(bins / 2);
         let mut best = u16::MAX;
-        for k in 0..=2 * half {
-            // (centre − half + k) mod bins, without going negative.
-            let b = (centre + bins - half + k) % bins;
+        // (centre − half + k) mod bins for k = 0..=2·half, without going negative and with one division.
+        let mut b = (centre + bins - half) % bins;
+        for _ in 0..=2 * half {
             best = best.min(row.get(b).copied().unwrap_or(0));
+            b += 1;
+            if b == bins {
+                b = 0;
+            }
         }
         table.decode(best)
+    }
+
+    /// Where prepared transducer `i` sits when the robot is at `pose` (heading sine `s`, cosine `c`).
+    #[inline(always)]
+    fn transducer_origin(&self, prepared: &PreparedSonar, i: usize, pose: &Pose2, s: f64, c: f64) -> Point2 {
+        let (px, py) = (prepared.pos_x[i], prepared.pos_y[i]);
+        Point2::new(pose.x + c * px - s * py, pose.y + s * px + c * py)
     }
 
     /// The expected range of prepared transducer `i` from `pose` through the model's back-end.
     #[inline(always)]
     fn transducer_range(&self, prepared: &PreparedSonar, i: usize, pose: &Pose2, s: f64, c: f64) -> f64 {
         let max_range = self.params.sonar_max_range;
-        let (px, py) = (prepared.pos_x[i], prepared.pos_y[i]);
-        let origin = Point2::new(pose.x + c * px - s * py, pose.y + s * px + c * py);
+        let origin = self.transducer_origin(prepared, i, pose, s, c);
         match &self.table {
             None => {
                 let g0 = self.mask.geometry().world_to_grid(origin);
@@ -312,12 +322,30 @@ impl SonarModel {
         let mut d = [0.0f32; BLOCK];
         let mut sum = 0.0;
         let mut start = 0;
+        let mut rows: [Option<&[u16]>; BLOCK] = [None; BLOCK];
         while start < n {
             let end = (start + BLOCK).min(n);
-            for (k, i) in (start..end).enumerate() {
-                let r = self.transducer_range(prepared, i, pose, s, c);
-                g[k] = r as f32;
-                d[k] = (prepared.terms[i].z - r) as f32;
+            if let Some(t) = &self.table {
+                // The rows of the whole block first: every transducer reads its own cell's row, and for a pose away
+                // from the others (a dual sample) each is a cache miss; found together, their misses overlap.
+                for (row, i) in rows.iter_mut().zip(start..end) {
+                    *row = t.cell_row(self.transducer_origin(prepared, i, pose, s, c));
+                }
+                let max_range = self.params.sonar_max_range;
+                for (k, i) in (start..end).enumerate() {
+                    let r = match rows[k] {
+                        Some(row) => self.table_cone_min(t, row, pose.theta + prepared.heading[i]).min(max_range),
+                        None => 0.0,
+                    };
+                    g[k] = r as f32;
+                    d[k] = (prepared.terms[i].z - r) as f32;
+                }
+            } else {
+                for (k, i) in (start..end).enumerate() {
+                    let r = self.transducer_range(prepared, i, pose, s, c);
+                    g[k] = r as f32;
+                    d[k] = (prepared.terms[i].z - r) as f32;
+                }
             }
             let m = end - start;
             sum += self.mixture.log_density_block(
