@@ -578,9 +578,6 @@ mod tests {
         assert_eq!(CompressedRangeTable::build(&full, &RangeTableConfig::default()), Err(RangeTableError::NoFreeCells));
     }
 
-    /// Every look-up is the exact cast from the point's foot on its lane's centre line (or from a point within half
-    /// a quantum of it along the heading), up to a quantum, for odd and even bin counts and every ray-cast
-    /// configuration; points not in free cells give 0.
     #[test]
     fn batched_look_ups_equal_single_ones() {
         let g = box_map();
@@ -607,6 +604,9 @@ mod tests {
         assert!(walls > 30_000, "{walls}");
     }
 
+    /// Every look-up is the exact cast from the point's foot on its lane's centre line (or from a point within half
+    /// a quantum of it along the heading), up to a quantum, for odd and even bin counts and every ray-cast
+    /// configuration; points not in free cells give 0.
     #[test]
     fn look_ups_are_exact_casts_from_the_lane_foot() {
         let g = box_map();

@@ -277,6 +277,13 @@ impl SonarModel {
         table.decode(best)
     }
 
+    /// The expected range read from `table` in the row of the transducer's cell (`None`: the cell is not free, range
+    /// 0) along `heading`.
+    #[inline(always)]
+    fn table_range(&self, table: &RangeTable, row: Option<&[u16]>, heading: f64) -> f64 {
+        row.map_or(0.0, |row| self.table_cone_min(table, row, heading).min(self.params.sonar_max_range))
+    }
+
     /// Where prepared transducer `i` sits when the robot is at `pose` (heading sine `s`, cosine `c`).
     #[inline(always)]
     fn transducer_origin(&self, prepared: &PreparedSonar, i: usize, pose: &Pose2, s: f64, c: f64) -> Point2 {
@@ -302,10 +309,7 @@ impl SonarModel {
                 }
                 g
             }
-            Some(t) => match t.cell_row(origin) {
-                Some(row) => self.table_cone_min(t, row, pose.theta + prepared.heading[i]).min(max_range),
-                None => 0.0,
-            },
+            Some(t) => self.table_range(t, t.cell_row(origin), pose.theta + prepared.heading[i]),
         }
     }
 
@@ -323,29 +327,27 @@ impl SonarModel {
         let mut sum = 0.0;
         let mut start = 0;
         let mut rows: [Option<&[u16]>; BLOCK] = [None; BLOCK];
+        let mut r = [0.0f64; BLOCK];
         while start < n {
             let end = (start + BLOCK).min(n);
+            let r = &mut r[..end - start];
             if let Some(t) = &self.table {
                 // The rows of the whole block first: every transducer reads its own cell's row, and for a pose away
                 // from the others (a dual sample) each is a cache miss; found together, their misses overlap.
                 for (row, i) in rows.iter_mut().zip(start..end) {
                     *row = t.cell_row(self.transducer_origin(prepared, i, pose, s, c));
                 }
-                let max_range = self.params.sonar_max_range;
-                for (k, i) in (start..end).enumerate() {
-                    let r = match rows[k] {
-                        Some(row) => self.table_cone_min(t, row, pose.theta + prepared.heading[i]).min(max_range),
-                        None => 0.0,
-                    };
-                    g[k] = r as f32;
-                    d[k] = (prepared.terms[i].z - r) as f32;
+                for ((r, &row), i) in r.iter_mut().zip(&rows).zip(start..end) {
+                    *r = self.table_range(t, row, pose.theta + prepared.heading[i]);
                 }
             } else {
-                for (k, i) in (start..end).enumerate() {
-                    let r = self.transducer_range(prepared, i, pose, s, c);
-                    g[k] = r as f32;
-                    d[k] = (prepared.terms[i].z - r) as f32;
+                for (r, i) in r.iter_mut().zip(start..end) {
+                    *r = self.transducer_range(prepared, i, pose, s, c);
                 }
+            }
+            for (k, (&r, i)) in r.iter().zip(start..end).enumerate() {
+                g[k] = r as f32;
+                d[k] = (prepared.terms[i].z - r) as f32;
             }
             let m = end - start;
             sum += self.mixture.log_density_block(
